@@ -1,0 +1,252 @@
+"""Pinhole camera on a roll-free gimbal: pose, projection, in-image test, projection Jacobian.
+
+Frames (see DESIGN.md): the world is local ENU in metres (x east, y north, z up); the camera
+frame is OpenCV's (x right, y down, z forward). A pose is a position, a gimbal pitch (0 = horizon,
+-90 = nadir) and a compass yaw (degrees clockwise from north, +y); roll is fixed at 0.
+Degrees live only in the public fields (``*_deg``); the maths below works in radians.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from nbvplan.errors import InputError
+
+PITCH_LIMIT_DEG = 90.0
+"""Gimbal pitch must lie in [-90, 90] degrees (straight down to straight up)."""
+
+YAW_LIMIT_DEG = 360.0
+"""Yaw is accepted in [-360, 360] degrees, the widest range drone firmware reports."""
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Undistorted pinhole intrinsics."""
+
+    width_px: int
+    """Image width in pixels (> 0)."""
+    height_px: int
+    """Image height in pixels (> 0)."""
+    focal_px: float
+    """Focal length in pixels, the same along both axes (> 0)."""
+    cx_px: float | None = None
+    """Principal point x in pixels; None means the image centre."""
+    cy_px: float | None = None
+    """Principal point y in pixels; None means the image centre."""
+
+    def __post_init__(self) -> None:
+        for name in ("width_px", "height_px"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value <= 0:
+                raise InputError("", name, f"must be a positive integer, got {value!r}")
+        if not _finite_positive(self.focal_px):
+            raise InputError("", "focal_px", f"must be a finite number > 0, got {self.focal_px!r}")
+        if self.cx_px is None:
+            object.__setattr__(self, "cx_px", self.width_px / 2.0)
+        if self.cy_px is None:
+            object.__setattr__(self, "cy_px", self.height_px / 2.0)
+        for name in ("cx_px", "cy_px"):
+            if not math.isfinite(float(getattr(self, name))):
+                raise InputError("", name, "must be finite")
+        object.__setattr__(self, "focal_px", float(self.focal_px))
+        object.__setattr__(self, "width_px", int(self.width_px))
+        object.__setattr__(self, "height_px", int(self.height_px))
+
+    @classmethod
+    def from_hfov(cls, width_px: int, height_px: int, hfov_deg: float) -> Intrinsics:
+        """Intrinsics from a horizontal field of view in degrees, in (0, 180)."""
+        if not (isinstance(hfov_deg, int | float) and math.isfinite(hfov_deg)
+                and 0.0 < hfov_deg < 180.0):
+            raise InputError("", "hfov_deg", f"must be in (0, 180) degrees, got {hfov_deg!r}")
+        if isinstance(width_px, bool) or not isinstance(width_px, int | np.integer) or width_px <= 0:
+            raise InputError("", "width_px", f"must be a positive integer, got {width_px!r}")
+        focal_px = (width_px / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
+        return cls(width_px=width_px, height_px=height_px, focal_px=focal_px)
+
+    @property
+    def hfov_deg(self) -> float:
+        """Horizontal field of view in degrees (for a centred principal point)."""
+        return math.degrees(2.0 * math.atan(self.width_px / (2.0 * self.focal_px)))
+
+    @property
+    def vfov_deg(self) -> float:
+        """Vertical field of view in degrees (for a centred principal point)."""
+        return math.degrees(2.0 * math.atan(self.height_px / (2.0 * self.focal_px)))
+
+    def scaled(self, factor: float) -> Intrinsics:
+        """The same field of view at ``factor`` times the resolution (for renders)."""
+        return Intrinsics(
+            width_px=max(1, round(self.width_px * factor)),
+            height_px=max(1, round(self.height_px * factor)),
+            focal_px=self.focal_px * factor,
+            cx_px=self.cx_px * factor,
+            cy_px=self.cy_px * factor,
+        )
+
+
+def _finite_positive(value: object) -> bool:
+    return (isinstance(value, int | float | np.floating | np.integer)
+            and not isinstance(value, bool) and math.isfinite(float(value)) and float(value) > 0)
+
+
+def rotation_cam_from_world(pitch_rad: np.ndarray | float, yaw_rad: np.ndarray | float) -> np.ndarray:
+    """Rotation taking world (ENU) vectors into the OpenCV camera frame, roll = 0.
+
+    Parameters
+    ----------
+    pitch_rad : (...,) float, radians; 0 = horizon, -pi/2 = nadir
+    yaw_rad : (...,) float, radians; compass heading, clockwise from north (+y)
+
+    Returns
+    -------
+    (..., 3, 3) float64; its rows are the camera's right, down and forward axes in the world.
+    """
+    pitch = np.asarray(pitch_rad, dtype=np.float64)
+    yaw = np.asarray(yaw_rad, dtype=np.float64)
+    sp, cp = np.sin(pitch), np.cos(pitch)
+    sy, cy = np.sin(yaw), np.cos(yaw)
+    zero = np.zeros_like(sp * sy)
+    right = np.stack([cy + zero, -sy + zero, zero], axis=-1)
+    down = np.stack([sp * sy, sp * cy, -cp + zero], axis=-1)  # forward x right
+    forward = np.stack([cp * sy, cp * cy, sp + zero], axis=-1)
+    return np.stack([right, down, forward], axis=-2)
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A camera pose plus its intrinsics; positions in metres in the mesh's frame."""
+
+    position_m: tuple[float, float, float]
+    """Camera centre (x, y, z) in metres, world frame."""
+    pitch_deg: float
+    """Gimbal pitch in degrees: 0 = horizon, -90 = straight down; in [-90, 90]."""
+    yaw_deg: float
+    """Compass heading in degrees clockwise from north (+y); in [-360, 360]."""
+    intrinsics: Intrinsics
+    """Pinhole intrinsics of the image this camera takes."""
+    name: str = ""
+    """A label for files and reports (a photo's file name, ``nbv_03``...)."""
+    _rotation: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        position = tuple(float(c) for c in np.asarray(self.position_m, dtype=np.float64).ravel())
+        if len(position) != 3:
+            raise InputError("", "position_m", f"needs 3 coordinates, got {len(position)}")
+        if not all(math.isfinite(c) for c in position):
+            raise InputError("", "position_m", f"must be finite, got {position}")
+        object.__setattr__(self, "position_m", position)
+        for name, limit in (("pitch_deg", PITCH_LIMIT_DEG), ("yaw_deg", YAW_LIMIT_DEG)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
+                raise InputError("", name, f"must be a number, got {value!r}")
+            if not math.isfinite(float(value)) or abs(float(value)) > limit:
+                raise InputError("", name, f"must be within [-{limit:g}, {limit:g}], got {value!r}")
+            object.__setattr__(self, name, float(value))
+        if not isinstance(self.intrinsics, Intrinsics):
+            raise InputError("", "intrinsics", "must be an Intrinsics")
+        rotation = rotation_cam_from_world(math.radians(self.pitch_deg), math.radians(self.yaw_deg))
+        rotation.setflags(write=False)
+        object.__setattr__(self, "_rotation", rotation)
+
+    @property
+    def center_w(self) -> np.ndarray:
+        """(3,) float64, metres, world frame: the camera centre."""
+        return np.array(self.position_m)
+
+    @property
+    def rotation_cam_from_world(self) -> np.ndarray:
+        """(3, 3) float64: ``n_c = R @ (n_w - center_w)``."""
+        return self._rotation
+
+    @property
+    def forward_w(self) -> np.ndarray:
+        """(3,) float64: unit viewing direction in the world frame."""
+        return self._rotation[2].copy()
+
+    def with_pose(self, position_m, pitch_deg: float, yaw_deg: float, name: str | None = None) -> Camera:
+        """A camera with the same intrinsics at another pose."""
+        return Camera(position_m, pitch_deg, yaw_deg, self.intrinsics,
+                      self.name if name is None else name)
+
+    def to_camera_frame(self, points_w: np.ndarray) -> np.ndarray:
+        """(N, 3) world points -> (N, 3) camera-frame points (metres, OpenCV axes)."""
+        return (np.asarray(points_w, dtype=np.float64) - self.center_w) @ self._rotation.T
+
+    def project(self, points_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Project world points to pixels.
+
+        Parameters
+        ----------
+        points_w : (N, 3) float, metres, world frame
+
+        Returns
+        -------
+        pixels : (N, 2) float64, (u, v) in pixels; meaningless where depth <= 0
+        depth_m : (N,) float64, z in the camera frame (metres along the viewing direction)
+        """
+        points_c = self.to_camera_frame(points_w)
+        depth = points_c[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = 1.0 / depth
+        k = self.intrinsics
+        pixels = np.column_stack([k.focal_px * points_c[:, 0] * inv + k.cx_px,
+                                  k.focal_px * points_c[:, 1] * inv + k.cy_px])
+        return pixels, depth
+
+    def in_image(self, points_w: np.ndarray, min_depth_m: float = 1e-3) -> np.ndarray:
+        """(N,) bool: in front of the camera (depth > min_depth_m) and inside the image."""
+        pixels, depth = self.project(points_w)
+        return image_mask(pixels, depth, self.intrinsics, min_depth_m)
+
+    def projection_jacobian(self, points_w: np.ndarray) -> np.ndarray:
+        """d(u, v)/d(point_w): the paper's A_ki, (N, 2, 3) float64 in pixels per metre."""
+        return projection_jacobian(self.to_camera_frame(points_w), self._rotation,
+                                   self.intrinsics.focal_px)
+
+    def pixel_rays_w(self, pixels: np.ndarray) -> np.ndarray:
+        """(N, 2) pixel coordinates -> (N, 3) unit ray directions in the world frame."""
+        pixels = np.asarray(pixels, dtype=np.float64)
+        k = self.intrinsics
+        dirs_c = np.column_stack([(pixels[:, 0] - k.cx_px) / k.focal_px,
+                                  (pixels[:, 1] - k.cy_px) / k.focal_px,
+                                  np.ones(len(pixels))])
+        dirs_w = dirs_c @ self._rotation  # R^T applied to row vectors
+        return dirs_w / np.linalg.norm(dirs_w, axis=1, keepdims=True)
+
+
+def image_mask(pixels: np.ndarray, depth_m: np.ndarray, intrinsics: Intrinsics,
+               min_depth_m: float = 1e-3) -> np.ndarray:
+    """(N,) bool: depth > min_depth_m and the pixel lies in [0, width) x [0, height)."""
+    with np.errstate(invalid="ignore"):
+        return ((depth_m > min_depth_m)
+                & (pixels[:, 0] >= 0.0) & (pixels[:, 0] < intrinsics.width_px)
+                & (pixels[:, 1] >= 0.0) & (pixels[:, 1] < intrinsics.height_px))
+
+
+def projection_jacobian(points_c: np.ndarray, rotation_cam_from_world: np.ndarray,
+                        focal_px: float) -> np.ndarray:
+    """Jacobian of the pinhole projection with respect to the world point.
+
+    ``A = (f / z') [[1, 0, -x'/z'], [0, 1, -y'/z']] R_cam_from_world``
+
+    Parameters
+    ----------
+    points_c : (N, 3) float, camera-frame points (x', y', z'), z' > 0
+    rotation_cam_from_world : (3, 3) float
+    focal_px : float
+
+    Returns
+    -------
+    (N, 2, 3) float64, pixels per metre.
+    """
+    inv_z = 1.0 / points_c[:, 2]
+    a = points_c[:, 0] * inv_z
+    b = points_c[:, 1] * inv_z
+    scale = (focal_px * inv_z)[:, None]
+    r0, r1, r2 = rotation_cam_from_world
+    row_u = scale * (r0[None, :] - a[:, None] * r2[None, :])
+    row_v = scale * (r1[None, :] - b[:, None] * r2[None, :])
+    return np.stack([row_u, row_v], axis=1)

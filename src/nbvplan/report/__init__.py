@@ -1,0 +1,1 @@
+"""Figures and summaries; matplotlib is imported lazily inside the functions that draw."""
