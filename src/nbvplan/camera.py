@@ -39,9 +39,7 @@ class Intrinsics:
 
     def __post_init__(self) -> None:
         for name in ("width_px", "height_px"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value <= 0:
-                raise InputError("", name, f"must be a positive integer, got {value!r}")
+            _check_image_size(name, getattr(self, name))
         if not _finite_positive(self.focal_px):
             raise InputError("", "focal_px", f"must be a finite number > 0, got {self.focal_px!r}")
         if self.cx_px is None:
@@ -61,8 +59,7 @@ class Intrinsics:
         if not (isinstance(hfov_deg, int | float) and math.isfinite(hfov_deg)
                 and 0.0 < hfov_deg < 180.0):
             raise InputError("", "hfov_deg", f"must be in (0, 180) degrees, got {hfov_deg!r}")
-        if isinstance(width_px, bool) or not isinstance(width_px, int | np.integer) or width_px <= 0:
-            raise InputError("", "width_px", f"must be a positive integer, got {width_px!r}")
+        _check_image_size("width_px", width_px)
         focal_px = (width_px / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
         return cls(width_px=width_px, height_px=height_px, focal_px=focal_px)
 
@@ -87,12 +84,23 @@ class Intrinsics:
         )
 
 
-def _finite_positive(value: object) -> bool:
+def _is_number(value: object) -> bool:
+    """A real number that is not a bool (JSON's true must not pass as 1)."""
     return (isinstance(value, int | float | np.floating | np.integer)
-            and not isinstance(value, bool) and math.isfinite(float(value)) and float(value) > 0)
+            and not isinstance(value, bool))
 
 
-def rotation_cam_from_world(pitch_rad: np.ndarray | float, yaw_rad: np.ndarray | float) -> np.ndarray:
+def _finite_positive(value: object) -> bool:
+    return _is_number(value) and math.isfinite(float(value)) and float(value) > 0
+
+
+def _check_image_size(name: str, value: object) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value <= 0:
+        raise InputError("", name, f"must be a positive integer, got {value!r}")
+
+
+def rotation_cam_from_world(pitch_rad: np.ndarray | float,
+                            yaw_rad: np.ndarray | float) -> np.ndarray:
     """Rotation taking world (ENU) vectors into the OpenCV camera frame, roll = 0.
 
     Parameters
@@ -140,7 +148,7 @@ class Camera:
         object.__setattr__(self, "position_m", position)
         for name, limit in (("pitch_deg", PITCH_LIMIT_DEG), ("yaw_deg", YAW_LIMIT_DEG)):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
+            if not _is_number(value):
                 raise InputError("", name, f"must be a number, got {value!r}")
             if not math.isfinite(float(value)) or abs(float(value)) > limit:
                 raise InputError("", name, f"must be within [-{limit:g}, {limit:g}], got {value!r}")
@@ -166,7 +174,8 @@ class Camera:
         """(3,) float64: unit viewing direction in the world frame."""
         return self._rotation[2].copy()
 
-    def with_pose(self, position_m, pitch_deg: float, yaw_deg: float, name: str | None = None) -> Camera:
+    def with_pose(self, position_m, pitch_deg: float, yaw_deg: float,
+                  name: str | None = None) -> Camera:
         """A camera with the same intrinsics at another pose."""
         return Camera(position_m, pitch_deg, yaw_deg, self.intrinsics,
                       self.name if name is None else name)

@@ -1,0 +1,148 @@
+"""The paper's two fitness functions and the incremental state they read.
+
+Visibility fitness  J_v(C) = sum_i alpha_i w_i(C),  alpha_i = (1 - tanh(s (m_i - t))) / 2
+  w_i(C): 1 when the candidate C sees vertex i; m_i: how many placed cameras see vertex i;
+  t = 3 and s = 1 are the paper's threshold and slope.
+
+Geometry fitness (D-optimal)  J_d(C) = sum_i log det(I_i + w_i(C) A_Ci^T A_Ci + eps Id)
+  I_i = sum over placed cameras k that see i of A_ki^T A_ki, with A_ki the 2x3 Jacobian of the
+  projection (pixels per metre). The paper maximises prod_i det(I_i + ...), which is zero while
+  any vertex is seen by fewer than two cameras; the log of the product with a small prior
+  ``eps`` (in px^2/m^2) is our one deviation. With the default eps = 1 an unseen vertex
+  contributes log det(Id) = 0.
+
+Both states are updated in place when a view is placed, never recomputed from all cameras.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from nbvplan.camera import Camera, projection_jacobian
+from nbvplan.errors import InputError
+
+FITNESS_KINDS = ("visibility", "geometry")
+
+
+@dataclass(frozen=True)
+class VisibilityWeights:
+    """The weight alpha(m) of a vertex already seen by m cameras."""
+
+    threshold: float = 3.0
+    """m at which alpha = 1/2 (the paper: 3)."""
+    slope: float = 1.0
+    """Steepness of the tanh step (the paper: 1)."""
+
+    def __post_init__(self) -> None:
+        if not math.isfinite(self.threshold):
+            raise InputError("", "threshold", "must be finite")
+        if not (math.isfinite(self.slope) and self.slope > 0):
+            raise InputError("", "slope", "must be finite and > 0")
+
+    def alpha(self, view_counts: np.ndarray) -> np.ndarray:
+        """(N,) float64 weights in (0, 1) for (N,) view counts."""
+        return (1.0 - np.tanh(self.slope * (np.asarray(view_counts, dtype=np.float64)
+                                            - self.threshold))) / 2.0
+
+
+@dataclass(frozen=True)
+class GeometryPrior:
+    """The prior added to every information matrix before its log-determinant."""
+
+    eps: float = 1.0
+    """Isotropic prior information in px^2/m^2; small against a view's (f/z)^2 of ~100."""
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.eps) and self.eps > 0):
+            raise InputError("", "eps", "must be finite and > 0")
+
+
+def information_terms(camera: Camera, points_w: np.ndarray) -> np.ndarray:
+    """A^T A for each point seen by ``camera``, packed as the 6 unique entries.
+
+    Parameters
+    ----------
+    points_w : (V, 3) float, metres, world frame; points in front of the camera
+
+    Returns
+    -------
+    (V, 6) float64, px^2/m^2, entries (xx, xy, xz, yy, yz, zz) of the symmetric 3x3 matrix.
+    """
+    jac = projection_jacobian(camera.to_camera_frame(points_w), camera.rotation_cam_from_world,
+                              camera.intrinsics.focal_px)
+    u, v = jac[:, 0], jac[:, 1]
+    return np.column_stack([u[:, 0] * u[:, 0] + v[:, 0] * v[:, 0],
+                            u[:, 0] * u[:, 1] + v[:, 0] * v[:, 1],
+                            u[:, 0] * u[:, 2] + v[:, 0] * v[:, 2],
+                            u[:, 1] * u[:, 1] + v[:, 1] * v[:, 1],
+                            u[:, 1] * u[:, 2] + v[:, 1] * v[:, 2],
+                            u[:, 2] * u[:, 2] + v[:, 2] * v[:, 2]])
+
+
+def log_det_packed(packed: np.ndarray, eps: float) -> np.ndarray:
+    """log det(M + eps Id) for (V, 6) packed symmetric 3x3 matrices M (closed form)."""
+    xx, xy, xz, yy, yz, zz = (packed[:, j] for j in range(6))
+    xx, yy, zz = xx + eps, yy + eps, zz + eps
+    det = xx * (yy * zz - yz * yz) - xy * (xy * zz - yz * xz) + xz * (xy * yz - yy * xz)
+    # The matrix is positive definite (a PSD sum plus eps Id); the clamp only guards rounding.
+    return np.log(np.maximum(det, np.finfo(np.float64).tiny))
+
+
+class CoverageState:
+    """Per-vertex view counts m_i and information matrices I_i of the cameras placed so far.
+
+    Parameters
+    ----------
+    points_w : (N, 3) float, metres: the vertices the fitness is summed over
+    weights, prior : the fitness parameters
+    """
+
+    def __init__(self, points_w: np.ndarray, weights: VisibilityWeights | None = None,
+                 prior: GeometryPrior | None = None):
+        self.points_w = np.asarray(points_w, dtype=np.float64)
+        self.weights = weights or VisibilityWeights()
+        self.prior = prior or GeometryPrior()
+        n = len(self.points_w)
+        self.view_counts = np.zeros(n, dtype=np.int64)
+        """(N,) int64: m_i."""
+        self.information = np.zeros((n, 6), dtype=np.float64)
+        """(N, 6) float64 packed I_i, px^2/m^2."""
+        self.alpha = self.weights.alpha(self.view_counts)
+        """(N,) float64: alpha(m_i), kept current."""
+        self.log_det = np.zeros(n, dtype=np.float64) + 3.0 * math.log(self.prior.eps)
+        """(N,) float64: log det(I_i + eps Id), kept current."""
+        self.total_log_det = float(self.log_det.sum())
+
+    def add_view(self, camera: Camera, visible: np.ndarray) -> None:
+        """Place ``camera``, which sees the vertices ``visible`` ((V,) int indices)."""
+        visible = np.asarray(visible, dtype=np.int64)
+        self.view_counts[visible] += 1
+        self.alpha[visible] = self.weights.alpha(self.view_counts[visible])
+        self.information[visible] += information_terms(camera, self.points_w[visible])
+        new_log_det = log_det_packed(self.information[visible], self.prior.eps)
+        self.total_log_det += float((new_log_det - self.log_det[visible]).sum())
+        self.log_det[visible] = new_log_det
+
+    def visibility_fitness(self, visible: np.ndarray) -> float:
+        """J_v of a candidate that sees ``visible``."""
+        return float(self.alpha[visible].sum())
+
+    def geometry_fitness(self, camera: Camera, visible: np.ndarray) -> float:
+        """J_d of placing ``camera`` (which sees ``visible``) on top of the placed views."""
+        if len(visible) == 0:
+            return self.total_log_det
+        gained = log_det_packed(self.information[visible]
+                                + information_terms(camera, self.points_w[visible]),
+                                self.prior.eps)
+        return self.total_log_det + float((gained - self.log_det[visible]).sum())
+
+    def fitness(self, kind: str, camera: Camera, visible: np.ndarray) -> float:
+        """J_v (``kind="visibility"``) or J_d (``kind="geometry"``) of a candidate."""
+        if kind == "visibility":
+            return self.visibility_fitness(visible)
+        if kind == "geometry":
+            return self.geometry_fitness(camera, visible)
+        raise InputError("", "fitness", f"must be one of {', '.join(FITNESS_KINDS)}, got {kind!r}")

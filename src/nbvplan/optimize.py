@@ -1,0 +1,225 @@
+"""Search for the next best view: an evolutionary algorithm (DEAP) and brute force.
+
+This is the only module that imports DEAP. Its global state (``creator`` classes and the stdlib
+``random`` generator its operators draw from) stays here; callers get our own types.
+
+An individual is a gene vector (x_m, y_m, z_m, pitch_deg, yaw_deg). x, y, z and pitch are
+clipped to their bounds after crossover and mutation; yaw wraps to [0, 360).
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from nbvplan.errors import InputError
+
+GENE_NAMES = ("x_m", "y_m", "z_m", "pitch_deg", "yaw_deg")
+
+BatchObjective = Callable[[np.ndarray], np.ndarray]
+"""Scores a batch of gene vectors: (P, 5) float64 -> (P,) float64 fitness (higher is better)."""
+
+
+def _check_interval(name: str, interval: tuple[float, float], lower: float = -math.inf,
+                    upper: float = math.inf) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in interval)
+    except (TypeError, ValueError):
+        raise InputError("", name, f"must be two numbers, got {interval!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise InputError("", name, f"must be finite, got {interval!r}")
+    if lo > hi:
+        raise InputError("", name, f"minimum {lo:g} is above maximum {hi:g}")
+    if lo < lower or hi > upper:
+        raise InputError("", name, f"must lie within [{lower:g}, {upper:g}], got {lo:g},{hi:g}")
+    return lo, hi
+
+
+@dataclass(frozen=True)
+class SearchBounds:
+    """The box of camera poses the search may propose (metres in the mesh frame, degrees)."""
+
+    x_m: tuple[float, float]
+    """Camera x range (the area of interest, east)."""
+    y_m: tuple[float, float]
+    """Camera y range (the area of interest, north)."""
+    z_m: tuple[float, float]
+    """Camera altitude range (the safe flight band)."""
+    pitch_deg: tuple[float, float] = (-90.0, -20.0)
+    """Gimbal pitch range; 0 = horizon, -90 = nadir."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "x_m", _check_interval("area x", self.x_m))
+        object.__setattr__(self, "y_m", _check_interval("area y", self.y_m))
+        object.__setattr__(self, "z_m", _check_interval("z-range", self.z_m))
+        object.__setattr__(self, "pitch_deg",
+                           _check_interval("pitch-range", self.pitch_deg, -90.0, 90.0))
+
+    @property
+    def lower(self) -> np.ndarray:
+        """(5,) lower gene bounds (yaw: 0)."""
+        return np.array([self.x_m[0], self.y_m[0], self.z_m[0], self.pitch_deg[0], 0.0])
+
+    @property
+    def upper(self) -> np.ndarray:
+        """(5,) upper gene bounds (yaw: 360)."""
+        return np.array([self.x_m[1], self.y_m[1], self.z_m[1], self.pitch_deg[1], 360.0])
+
+    def repair(self, genes: np.ndarray) -> np.ndarray:
+        """(P, 5) genes clipped to the bounds, yaw wrapped to [0, 360)."""
+        genes = np.array(genes, dtype=np.float64, ndmin=2)
+        genes[:, :4] = np.clip(genes[:, :4], self.lower[:4], self.upper[:4])
+        genes[:, 4] = np.mod(genes[:, 4], 360.0)
+        return genes
+
+    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """(n, 5) genes uniform in the bounds."""
+        return rng.uniform(self.lower, self.upper, size=(n, 5))
+
+
+@dataclass(frozen=True)
+class EvolutionConfig:
+    """Evolutionary-algorithm settings; defaults are the paper's."""
+
+    population: int = 50
+    """Individuals per generation."""
+    generations: int = 20
+    """Generations after the random initial one."""
+    tournament_size: int = 3
+    """Selection: the best of this many random individuals, repeated to refill the population."""
+    crossover_prob: float = 0.8
+    """Probability that a consecutive pair of offspring undergoes two-point crossover."""
+    mutation_prob: float = 0.2
+    """Probability that an offspring undergoes Gaussian mutation."""
+    mutation_gene_prob: float = 1.0
+    """Within a mutated offspring, probability that each gene is perturbed."""
+    mutation_sigma_fraction: float = 0.05
+    """Standard deviation of the mutation as a fraction of each gene's range: with a 30 m area,
+    the default 20 m altitude band, 70 degree pitch range and 360 degree yaw that is 1.5 m, 1 m,
+    3.5 degrees and 18 degrees: small steps that fine-tune good poses, as the paper intends.
+    (The paper's unit-variance mutation does not state its units.) Chosen over 0.1 and 0.2 and
+    per-gene probabilities 0.2 and 0.5 by the worst case over 8 seeds on the test toy scene."""
+
+    def __post_init__(self) -> None:
+        for name, minimum in (("population", 2), ("generations", 0), ("tournament_size", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+                raise InputError("", name, f"must be an integer >= {minimum}, got {value!r}")
+        for name in ("crossover_prob", "mutation_prob", "mutation_gene_prob"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and 0.0 <= value <= 1.0):
+                raise InputError("", name, f"must be a probability in [0, 1], got {value!r}")
+        if not (math.isfinite(self.mutation_sigma_fraction) and self.mutation_sigma_fraction > 0):
+            raise InputError("", "mutation_sigma_fraction", "must be finite and > 0")
+
+    @property
+    def max_evaluations(self) -> int:
+        """Upper bound on objective evaluations of one search."""
+        return self.population * (self.generations + 1)
+
+
+@dataclass(frozen=True)
+class GenerationStats:
+    """Fitness of one generation's population."""
+
+    generation: int
+    max_fitness: float
+    mean_fitness: float
+
+
+@dataclass(frozen=True)
+class SearchResult:
+    """The best pose a search found."""
+
+    genes: tuple[float, float, float, float, float]
+    """(x_m, y_m, z_m, pitch_deg, yaw_deg) of the best individual ever evaluated."""
+    fitness: float
+    history: tuple[GenerationStats, ...]
+    """One entry per generation, the initial random one first."""
+    n_evaluations: int
+
+
+_DEAP_TYPES: tuple | None = None
+
+
+def _deap_types():
+    """DEAP's creator classes, created once (creator.create mutates a module-global namespace)."""
+    global _DEAP_TYPES
+    if _DEAP_TYPES is None:
+        from deap import base, creator
+
+        if not hasattr(creator, "NbvFitnessMax"):
+            creator.create("NbvFitnessMax", base.Fitness, weights=(1.0,))
+        if not hasattr(creator, "NbvIndividual"):
+            creator.create("NbvIndividual", list, fitness=creator.NbvFitnessMax)
+        _DEAP_TYPES = (creator.NbvIndividual,)
+    return _DEAP_TYPES
+
+
+def evolve(objective: BatchObjective, bounds: SearchBounds, config: EvolutionConfig,
+           rng: np.random.Generator,
+           on_generation: Callable[[GenerationStats], None] | None = None) -> SearchResult:
+    """Maximise ``objective`` over the pose box with the paper's evolutionary algorithm.
+
+    Each generation's new individuals are scored in one ``objective`` call (which may spread
+    them over threads). Tournament selection, two-point crossover and Gaussian mutation are
+    DEAP's operators; DEAP draws from the stdlib ``random``, which is seeded from ``rng`` here so
+    that one seed gives one result.
+    """
+    from deap import algorithms, base, tools
+
+    (individual_type,) = _deap_types()
+    random.seed(int(rng.integers(2**63)))
+    sigma = (bounds.upper - bounds.lower) * config.mutation_sigma_fraction
+    toolbox = base.Toolbox()
+    toolbox.register("mate", tools.cxTwoPoint)
+    toolbox.register("mutate", tools.mutGaussian, mu=0.0, sigma=list(sigma),
+                     indpb=config.mutation_gene_prob)
+    toolbox.register("select", tools.selTournament, tournsize=config.tournament_size)
+
+    best_genes: np.ndarray | None = None
+    best_fitness = -math.inf
+    evaluations = 0
+    history: list[GenerationStats] = []
+
+    def score(individuals: list) -> None:
+        nonlocal best_genes, best_fitness, evaluations
+        if not individuals:
+            return
+        genes = bounds.repair(np.array([list(ind) for ind in individuals]))
+        values = np.asarray(objective(genes), dtype=np.float64)
+        if values.shape != (len(individuals),) or not np.all(np.isfinite(values)):
+            raise ValueError("the objective must return one finite fitness per individual")
+        evaluations += len(individuals)
+        for ind, repaired, value in zip(individuals, genes, values, strict=True):
+            ind[:] = repaired.tolist()
+            ind.fitness.values = (float(value),)
+        top = int(np.argmax(values))
+        if values[top] > best_fitness:
+            best_fitness, best_genes = float(values[top]), genes[top].copy()
+
+    def record(generation: int, population: list) -> None:
+        values = np.array([ind.fitness.values[0] for ind in population])
+        stats = GenerationStats(generation, float(values.max()), float(values.mean()))
+        history.append(stats)
+        if on_generation is not None:
+            on_generation(stats)
+
+    population = [individual_type(genes.tolist())
+                  for genes in bounds.sample(config.population, rng)]
+    score(population)
+    record(0, population)
+    for generation in range(1, config.generations + 1):
+        offspring = algorithms.varAnd(toolbox.select(population, len(population)), toolbox,
+                                      config.crossover_prob, config.mutation_prob)
+        score([ind for ind in offspring if not ind.fitness.valid])
+        population = offspring
+        record(generation, population)
+
+    assert best_genes is not None  # the initial population is never empty
+    return SearchResult(genes=tuple(float(g) for g in best_genes), fitness=best_fitness,
+                        history=tuple(history), n_evaluations=evaluations)

@@ -1,0 +1,269 @@
+"""Greedy next-best-view planning: place view K+1, update the per-vertex state, repeat.
+
+Two searches for each view: the evolutionary algorithm over the pose box (:func:`plan_views`)
+and brute force over a finite set of candidate cameras, e.g. photos already taken
+(:func:`select_views`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from nbvplan.camera import Camera, Intrinsics
+from nbvplan.errors import InputError
+from nbvplan.fitness import FITNESS_KINDS, CoverageState, GeometryPrior, VisibilityWeights
+from nbvplan.optimize import EvolutionConfig, GenerationStats, SearchBounds, evolve
+from nbvplan.scene import DEFAULT_SEGMENT_EPSILON, FaceLabel, Scene
+from nbvplan.visibility import VertexVisibility
+
+ROI_KINDS = ("all", "ground")
+
+GROUND_BAND_M = 0.5
+"""On a mesh without labels, 'ground' is every vertex within this height above the lowest
+surface (the lowest vertex in its 1 m x 1 m column of the mesh's footprint)."""
+
+DEFAULT_CLEARANCE_M = 5.0
+"""Default safe band: from this far above the highest point of the mesh ..."""
+DEFAULT_BAND_HEIGHT_M = 20.0
+"""... up to this much higher."""
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """What to optimise and how; defaults are the paper's."""
+
+    fitness: str = "visibility"
+    """``visibility`` (J_v) or ``geometry`` (J_d)."""
+    weights: VisibilityWeights = field(default_factory=VisibilityWeights)
+    """alpha(m) of J_v."""
+    prior: GeometryPrior = field(default_factory=GeometryPrior)
+    """The log-det prior of J_d."""
+    evolution: EvolutionConfig = field(default_factory=EvolutionConfig)
+    """Settings of the evolutionary search (ignored by brute force)."""
+    segment_epsilon: float = DEFAULT_SEGMENT_EPSILON
+    """Relative shortening of camera-to-vertex segments."""
+    n_threads: int | None = None
+    """Threads over the candidates of a batch; None = every core."""
+
+    def __post_init__(self) -> None:
+        if self.fitness not in FITNESS_KINDS:
+            raise InputError("", "fitness",
+                             f"must be one of {', '.join(FITNESS_KINDS)}, got {self.fitness!r}")
+        if not (0.0 < self.segment_epsilon < 0.1):
+            raise InputError("", "segment_epsilon", "must be in (0, 0.1)")
+
+
+@dataclass(frozen=True)
+class PlannedView:
+    """One placed view and what it brought."""
+
+    step: int
+    """1 for the first planned view."""
+    camera: Camera
+    fitness: float
+    """J_v or J_d of this view given the views before it."""
+    n_seen: int
+    """Vertices (of the region of interest) this view sees."""
+    n_newly_seen: int
+    """Of those, how many no earlier camera saw."""
+    history: tuple[GenerationStats, ...] = ()
+    """Max and mean fitness per generation of the evolutionary search (empty for brute force)."""
+    n_evaluations: int = 0
+    """Candidate poses scored to find this view."""
+    candidate_index: int | None = None
+    """Index into the candidate list, for brute force."""
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The result of greedy planning: the initial cameras and the views placed after them."""
+
+    initial: tuple[Camera, ...]
+    views: tuple[PlannedView, ...]
+    fitness: str
+    n_roi_vertices: int
+    """How many vertices the fitness was summed over."""
+    initial_seen: int
+    """Of those, how many the initial cameras see."""
+    bounds: SearchBounds | None = None
+    """The pose box of the evolutionary search (None for brute force)."""
+
+    @property
+    def cameras(self) -> list[Camera]:
+        """Initial cameras, then the planned ones in order."""
+        return [*self.initial, *(view.camera for view in self.views)]
+
+
+def default_bounds(scene: Scene, area_m: tuple[float, float, float, float] | None = None,
+                   z_range_m: tuple[float, float] | None = None,
+                   pitch_range_deg: tuple[float, float] = (-90.0, -20.0)) -> SearchBounds:
+    """Pose box: the mesh footprint (or ``area_m`` = x0, y0, x1, y1) and a safe altitude band.
+
+    The default band starts ``DEFAULT_CLEARANCE_M`` above the highest point of the mesh and is
+    ``DEFAULT_BAND_HEIGHT_M`` high.
+    """
+    lower, upper = scene.bounds_m
+    if area_m is None:
+        area_m = (lower[0], lower[1], upper[0], upper[1])
+    if z_range_m is None:
+        z_range_m = (upper[2] + DEFAULT_CLEARANCE_M,
+                     upper[2] + DEFAULT_CLEARANCE_M + DEFAULT_BAND_HEIGHT_M)
+    x0, y0, x1, y1 = area_m
+    return SearchBounds(x_m=(x0, x1), y_m=(y0, y1), z_m=tuple(z_range_m),
+                        pitch_deg=tuple(pitch_range_deg))
+
+
+def roi_vertex_ids(scene: Scene, roi: str = "all") -> np.ndarray:
+    """(K,) int64 vertices the fitness is summed over.
+
+    ``all``: every vertex. ``ground``: vertices labelled ground (or target) when the mesh has
+    labels, else those within ``GROUND_BAND_M`` of the lowest surface (see there).
+    """
+    if roi == "all":
+        return np.arange(scene.n_vertices)
+    if roi != "ground":
+        raise InputError("", "roi", f"must be one of {', '.join(ROI_KINDS)}, got {roi!r}")
+    labels = scene.vertex_labels()
+    if labels is not None and np.any(labels == FaceLabel.GROUND):
+        return np.flatnonzero(labels == FaceLabel.GROUND)
+    points = scene.vertices_m
+    cell = np.floor((points[:, :2] - points[:, :2].min(axis=0)) / 1.0).astype(np.int64)
+    key = cell[:, 0] * (cell[:, 1].max() + 1) + cell[:, 1]
+    _, inverse = np.unique(key, return_inverse=True)
+    lowest = np.full(inverse.max() + 1, np.inf)
+    np.minimum.at(lowest, inverse, points[:, 2])
+    return np.flatnonzero(points[:, 2] <= lowest[inverse] + GROUND_BAND_M)
+
+
+class _GreedyState:
+    """The shared part of both planners: visibility of the ROI, the coverage state, the views."""
+
+    def __init__(self, scene: Scene, initial: Sequence[Camera], config: PlannerConfig,
+                 roi: str):
+        self.config = config
+        self.visibility = VertexVisibility(scene, roi_vertex_ids(scene, roi),
+                                           config.segment_epsilon, config.n_threads)
+        self.coverage = CoverageState(self.visibility.points_w, config.weights, config.prior)
+        self.initial = tuple(initial)
+        for camera, seen in zip(self.initial, self.visibility.visible_batch(self.initial),
+                                strict=True):
+            self.coverage.add_view(camera, seen)
+        self.initial_seen = int(np.count_nonzero(self.coverage.view_counts))
+        self.views: list[PlannedView] = []
+
+    def score(self, cameras: Sequence[Camera], seen: Sequence[np.ndarray]) -> np.ndarray:
+        return np.array([self.coverage.fitness(self.config.fitness, camera, visible)
+                         for camera, visible in zip(cameras, seen, strict=True)])
+
+    def place(self, step: int, camera: Camera, seen: np.ndarray, fitness: float,
+              **details) -> PlannedView:
+        newly = int(np.count_nonzero(self.coverage.view_counts[seen] == 0))
+        self.coverage.add_view(camera, seen)
+        view = PlannedView(step=step, camera=camera, fitness=fitness,
+                           n_seen=len(seen), n_newly_seen=newly, **details)
+        self.views.append(view)
+        return view
+
+    def plan(self, bounds: SearchBounds | None) -> Plan:
+        return Plan(initial=self.initial, views=tuple(self.views), fitness=self.config.fitness,
+                    n_roi_vertices=self.visibility.n_points, initial_seen=self.initial_seen,
+                    bounds=bounds)
+
+
+def _check_views(n_views: int) -> None:
+    if isinstance(n_views, bool) or not isinstance(n_views, int) or n_views < 1:
+        raise InputError("", "views", f"must be an integer >= 1, got {n_views!r}")
+
+
+def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, n_views: int,
+               bounds: SearchBounds, rng: np.random.Generator,
+               config: PlannerConfig | None = None, roi: str = "all",
+               on_view: Callable[[PlannedView], None] | None = None,
+               on_generation: Callable[[int, GenerationStats], None] | None = None,
+               first_step: int = 1) -> Plan:
+    """Plan ``n_views`` next best views greedily with the evolutionary search.
+
+    Parameters
+    ----------
+    scene : the mesh (all of its faces occlude)
+    initial : the cameras already flown (may be empty)
+    intrinsics : the camera that will take the planned photos
+    n_views : how many views to place
+    bounds : the pose box the search may propose
+    rng : the only source of randomness
+    config : fitness and search settings (the paper's by default)
+    roi : ``all`` or ``ground``: which vertices the fitness is summed over
+    on_view, on_generation : progress callbacks (the core never prints)
+    first_step : step number of the first new view (views already planned keep theirs)
+    """
+    _check_views(n_views)
+    config = config or PlannerConfig()
+    state = _GreedyState(scene, initial, config, roi)
+
+    def objective(genes: np.ndarray) -> np.ndarray:
+        cameras = [Camera(g[:3], g[3], g[4], intrinsics) for g in genes]
+        return state.score(cameras, state.visibility.visible_batch(cameras))
+
+    for step in range(first_step, first_step + n_views):
+        def report(stats: GenerationStats, step=step) -> None:
+            if on_generation is not None:
+                on_generation(step, stats)
+
+        result = evolve(objective, bounds, config.evolution, rng, report)
+        x, y, z, pitch, yaw = result.genes
+        camera = Camera((x, y, z), pitch, yaw, intrinsics, name=f"nbv_{step:02d}")
+        seen = state.visibility.visible(camera)
+        view = state.place(step, camera, seen, result.fitness, history=result.history,
+                           n_evaluations=result.n_evaluations)
+        if on_view is not None:
+            on_view(view)
+    return state.plan(bounds)
+
+
+def select_views(scene: Scene, initial: Sequence[Camera], candidates: Sequence[Camera],
+                 n_views: int, config: PlannerConfig | None = None, roi: str = "all",
+                 on_view: Callable[[PlannedView], None] | None = None) -> Plan:
+    """Pick ``n_views`` of ``candidates`` greedily by brute force (each at most once).
+
+    A candidate's visibility does not change from step to step, so it is computed once; only
+    the fitness is re-scored against the updated state. Fewer views are returned when the
+    candidates run out.
+    """
+    _check_views(n_views)
+    if not candidates:
+        raise InputError("", "candidates", "no candidate cameras given")
+    config = config or PlannerConfig()
+    state = _GreedyState(scene, initial, config, roi)
+    candidates = list(candidates)
+    seen = state.visibility.visible_batch(candidates)
+    remaining = list(range(len(candidates)))
+    for step in range(1, min(n_views, len(candidates)) + 1):
+        scores = state.score([candidates[i] for i in remaining], [seen[i] for i in remaining])
+        pick = remaining.pop(int(np.argmax(scores)))
+        view = state.place(step, candidates[pick], seen[pick], float(scores.max()),
+                           n_evaluations=len(scores), candidate_index=pick)
+        if on_view is not None:
+            on_view(view)
+    return state.plan(None)
+
+
+def view_counts(scene: Scene, cameras: Sequence[Camera],
+                segment_epsilon: float = DEFAULT_SEGMENT_EPSILON,
+                n_threads: int | None = None) -> np.ndarray:
+    """(N,) int64: for every mesh vertex, how many of ``cameras`` see it."""
+    return VertexVisibility(scene, None, segment_epsilon, n_threads).view_counts(cameras)
+
+
+def coverage_shares(counts: np.ndarray) -> dict[str, float]:
+    """Share of vertices seen by 0, 1, 2 and >= 3 cameras."""
+    counts = np.asarray(counts)
+    n = max(len(counts), 1)
+    return {"0": float(np.sum(counts == 0)) / n, "1": float(np.sum(counts == 1)) / n,
+            "2": float(np.sum(counts == 2)) / n, ">=3": float(np.sum(counts >= 3)) / n}
+
+
+__all__ = ["Plan", "PlannedView", "PlannerConfig", "ROI_KINDS", "coverage_shares",
+           "default_bounds", "plan_views", "roi_vertex_ids", "select_views", "view_counts"]

@@ -1,0 +1,164 @@
+"""Figures of plans and studies, written atomically as PNG (matplotlib imported lazily)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from nbvplan.io.atomic import atomic_output
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: str | Path) -> None:
+    plt = _pyplot()
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=120, bbox_inches="tight", format="png")
+    plt.close(fig)
+
+
+def representative_steps(n_views: int) -> list[int]:
+    """The first, middle and last view steps (1-based, distinct), as the paper plots them."""
+    return sorted({1, (n_views + 1) // 2 + (1 if n_views >= 20 else 0), n_views} - {0})
+
+
+def convergence_figure(histories: Mapping[int, np.ndarray], path: str | Path,
+                       title: str = "Evolutionary search convergence") -> None:
+    """Max and mean population fitness per generation, one panel per planned view.
+
+    Parameters
+    ----------
+    histories : {step: (G, 2) array of (max, mean) per generation}; several runs may be
+        averaged by the caller before passing them
+    """
+    plt = _pyplot()
+    steps = sorted(histories)
+    fig, axes = plt.subplots(1, len(steps), figsize=(4.2 * len(steps), 3.4), squeeze=False)
+    for ax, step in zip(axes[0], steps, strict=True):
+        values = np.asarray(histories[step], dtype=float)
+        generations = np.arange(len(values))
+        ax.plot(generations, values[:, 0], color="tab:blue", label="max")
+        ax.plot(generations, values[:, 1], color="tab:red", label="mean")
+        ax.set_title(f"view {step}")
+        ax.set_xlabel("generation")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("fitness")
+    axes[0][0].legend(loc="lower right")
+    fig.suptitle(title)
+    _save(fig, path)
+
+
+def alpha_figure(alpha_of_m, path: str | Path, max_views: int = 10) -> None:
+    """The J_v weight alpha as a function of how many cameras already see a vertex."""
+    plt = _pyplot()
+    m = np.linspace(0, max_views, 400)
+    fig, ax = plt.subplots(figsize=(4.5, 3.2))
+    ax.plot(m, alpha_of_m(m), color="tab:blue")
+    integers = np.arange(max_views + 1)
+    ax.plot(integers, alpha_of_m(integers), "o", color="tab:blue", ms=4)
+    ax.set_xlabel("cameras that already see the vertex, $m_i$")
+    ax.set_ylabel(r"weight $\alpha_i$")
+    ax.set_title(r"$\alpha_i = (1 - \tanh(m_i - 3)) / 2$")
+    ax.grid(alpha=0.3)
+    _save(fig, path)
+
+
+def curves_figure(views: Sequence[int], curves: Mapping[str, np.ndarray], path: str | Path,
+                  ylabel: str, title: str, total: float | None = None) -> None:
+    """A mean line with a min-max band per method, against the number of added views.
+
+    Parameters
+    ----------
+    views : (V,) added-view counts (0 = initial cameras only)
+    curves : {method: (R, V) array, one row per run}
+    total : draws a dashed line at this value (e.g. the number of targets)
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.0, 4.0))
+    for method, runs in curves.items():
+        runs = np.asarray(runs, dtype=float)
+        line, = ax.plot(views, runs.mean(axis=0), label=method, lw=2)
+        ax.fill_between(views, runs.min(axis=0), runs.max(axis=0), color=line.get_color(),
+                        alpha=0.15)
+    if total is not None:
+        ax.axhline(total, color="grey", ls="--", lw=1)
+    ax.set_xlabel("planned views added to the initial cameras")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    _save(fig, path)
+
+
+def cameras_figure(points_w: np.ndarray, point_colors: np.ndarray,
+                   camera_groups: Mapping[str, tuple[np.ndarray, np.ndarray, str]],
+                   path: str | Path, title: str = "") -> None:
+    """3D view of mesh vertices with cameras as arrows (initial blue, planned green ...).
+
+    Parameters
+    ----------
+    points_w : (N, 3) vertices to scatter (decimate before calling for big meshes)
+    point_colors : (N, 3) or (N, 4) floats in [0, 1]
+    camera_groups : {label: ((C, 3) centres, (C, 3) unit viewing directions, colour)}
+    """
+    plt = _pyplot()
+    fig = plt.figure(figsize=(7.5, 6.5))
+    ax = fig.add_subplot(projection="3d")
+    ax.scatter(points_w[:, 0], points_w[:, 1], points_w[:, 2], c=point_colors, s=0.6,
+               depthshade=False, linewidths=0)
+    for label, (centres, directions, color) in camera_groups.items():
+        if len(centres) == 0:
+            continue
+        ax.scatter(centres[:, 0], centres[:, 1], centres[:, 2], color=color, s=14, label=label)
+        ax.quiver(centres[:, 0], centres[:, 1], centres[:, 2], directions[:, 0],
+                  directions[:, 1], directions[:, 2], length=4.0, color=color, linewidth=1.0)
+    ax.set_xlabel("x east (m)")
+    ax.set_ylabel("y north (m)")
+    ax.set_zlabel("z up (m)")
+    lower = np.min([points_w.min(axis=0)] + [g[0].min(axis=0) for g in camera_groups.values()
+                                              if len(g[0])], axis=0)
+    upper = np.max([points_w.max(axis=0)] + [g[0].max(axis=0) for g in camera_groups.values()
+                                              if len(g[0])], axis=0)
+    ax.set_box_aspect(np.maximum(upper - lower, 1e-3))
+    ax.legend(loc="upper left")
+    if title:
+        ax.set_title(title)
+    _save(fig, path)
+
+
+def coverage_map_figure(points_w: np.ndarray, counts_by_panel: Mapping[str, np.ndarray],
+                        path: str | Path, cell_m: float = 0.5) -> None:
+    """Top-down maps of the mesh coloured by camera count (blue few, red many), side by side.
+
+    Each cell shows the count of its highest vertex (what a top-down viewer sees); all panels
+    share one colour scale.
+    """
+    plt = _pyplot()
+    lower = points_w[:, :2].min(axis=0)
+    cells = np.floor((points_w[:, :2] - lower) / cell_m).astype(np.int64)
+    shape = cells.max(axis=0) + 1
+    order = np.argsort(points_w[:, 2])  # later (higher) vertices overwrite lower ones
+    vmax = max(1, max(int(np.max(c)) for c in counts_by_panel.values()))
+    fig, axes = plt.subplots(1, len(counts_by_panel), figsize=(5 * len(counts_by_panel), 4.6),
+                             squeeze=False)
+    image = None
+    for ax, (label, counts) in zip(axes[0], counts_by_panel.items(), strict=True):
+        grid = np.full(shape, np.nan)
+        grid[cells[order, 0], cells[order, 1]] = np.asarray(counts, dtype=float)[order]
+        extent = (lower[0], lower[0] + shape[0] * cell_m, lower[1], lower[1] + shape[1] * cell_m)
+        image = ax.imshow(grid.T, origin="lower", extent=extent, cmap="jet", vmin=0, vmax=vmax,
+                          interpolation="nearest")
+        ax.set_title(label)
+        ax.set_xlabel("x east (m)")
+        ax.set_ylabel("y north (m)")
+    fig.colorbar(image, ax=axes[0].tolist(), label="cameras that see the vertex", shrink=0.85)
+    _save(fig, path)

@@ -1,0 +1,75 @@
+"""Shared fixtures: tiny analytic scenes that every module's tests can reason about by hand."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nbvplan.camera import Camera, Intrinsics
+from nbvplan.scene import FaceLabel, Scene
+
+
+def grid_plane(x0: float, y0: float, x1: float, y1: float, spacing: float, z: float = 0.0):
+    """A flat triangulated grid: (V, 3) vertices and (F, 3) faces, two triangles per cell."""
+    xs = np.arange(x0, x1 + 1e-9, spacing)
+    ys = np.arange(y0, y1 + 1e-9, spacing)
+    gx, gy = np.meshgrid(xs, ys, indexing="ij")
+    vertices = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, z)])
+    nx, ny = len(xs), len(ys)
+    idx = np.arange(nx * ny).reshape(nx, ny)
+    a, b = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel()
+    c, d = idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    faces = np.concatenate([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
+    return vertices, faces
+
+
+def box(lower, upper):
+    """A closed axis-aligned box: 8 vertices, 12 outward-facing triangles."""
+    (x0, y0, z0), (x1, y1, z1) = lower, upper
+    vertices = np.array([[x0, y0, z0], [x1, y0, z0], [x1, y1, z0], [x0, y1, z0],
+                         [x0, y0, z1], [x1, y0, z1], [x1, y1, z1], [x0, y1, z1]], dtype=float)
+    faces = np.array([[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
+                      [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7]])
+    return vertices, faces
+
+
+def combine(*parts):
+    """Concatenate (vertices, faces[, label]) meshes into one (vertices, faces, labels)."""
+    vertices, faces, labels, offset = [], [], [], 0
+    for part in parts:
+        v, f = part[0], part[1]
+        label = part[2] if len(part) > 2 else FaceLabel.UNKNOWN
+        vertices.append(v)
+        faces.append(f + offset)
+        labels.append(np.full(len(f), int(label), dtype=np.uint8))
+        offset += len(v)
+    return np.concatenate(vertices), np.concatenate(faces), np.concatenate(labels)
+
+
+def toy_forest(offset=(0.0, 0.0, 0.0)) -> Scene:
+    """A 20 m x 20 m ground grid (1 m) with four box 'trees' 4 m tall, optionally shifted."""
+    parts = [(*grid_plane(0, 0, 20, 20, 1.0), FaceLabel.GROUND)]
+    for cx, cy in ((5, 5), (15, 5), (5, 15), (14, 14)):
+        parts.append((*box((cx - 1.5, cy - 1.5, 2.0), (cx + 1.5, cy + 1.5, 4.0)),
+                      FaceLabel.FOLIAGE))
+        parts.append((*box((cx - 0.2, cy - 0.2, 0.0), (cx + 0.2, cy + 0.2, 2.0)),
+                      FaceLabel.TRUNK))
+    vertices, faces, labels = combine(*parts)
+    return Scene.from_arrays(vertices + np.asarray(offset), faces, labels)
+
+
+@pytest.fixture
+def intrinsics() -> Intrinsics:
+    return Intrinsics.from_hfov(160, 120, 70.0)
+
+
+@pytest.fixture(scope="session")
+def toy_scene() -> Scene:
+    return toy_forest()
+
+
+@pytest.fixture
+def nadir_grid(intrinsics):
+    """A 2 x 2 nadir grid 15 m above the toy forest."""
+    return [Camera((x, y, 15.0), -90.0, 0.0, intrinsics, name=f"init_{i}")
+            for i, (x, y) in enumerate([(5, 5), (15, 5), (5, 15), (15, 15)])]

@@ -1,0 +1,106 @@
+import math
+
+import numpy as np
+import pytest
+
+from nbvplan.camera import Camera, Intrinsics
+from nbvplan.errors import InputError
+from nbvplan.fitness import (
+    CoverageState,
+    GeometryPrior,
+    VisibilityWeights,
+    information_terms,
+    log_det_packed,
+)
+
+K = Intrinsics(width_px=200, height_px=200, focal_px=100.0)
+
+
+def test_alpha_matches_the_paper():
+    alpha = VisibilityWeights().alpha(np.array([0, 1, 2, 3, 6]))
+    expected = [(1 - math.tanh(m - 3)) / 2 for m in (0, 1, 2, 3, 6)]
+    np.testing.assert_allclose(alpha, expected)
+    assert alpha[3] == 0.5
+    assert np.all(np.diff(alpha) < 0)
+
+
+def test_visibility_fitness_two_cameras_by_hand():
+    state = CoverageState(np.zeros((4, 3)) + [0, 0, 0])
+    cam = Camera((0, 0, 10), -90, 0, K)
+    state.add_view(cam, np.array([0, 1]))
+    state.add_view(cam, np.array([1]))
+    assert state.view_counts.tolist() == [1, 2, 0, 0]
+    by_hand = (1 + math.tanh(2)) / 2 + (1 + math.tanh(1)) / 2 + (1 + math.tanh(3)) / 2
+    assert state.visibility_fitness(np.array([0, 1, 2])) == pytest.approx(by_hand, rel=1e-12)
+    assert state.fitness("visibility", cam, np.array([], dtype=int)) == 0.0
+
+
+def test_geometry_fitness_two_cameras_by_hand():
+    # A nadir camera and a horizontal one, both 10 m from the point, at right angles:
+    # A^T A = (f/10)^2 diag(1, 1, 0) and (f/10)^2 diag(1, 0, 1).
+    point = np.zeros((1, 3))
+    nadir = Camera((0, 0, 10), -90, 0, K)
+    side = Camera((0, -10, 0), 0, 0, K)
+    s = (K.focal_px / 10) ** 2
+    np.testing.assert_allclose(information_terms(nadir, point), [[s, 0, 0, s, 0, 0]], atol=1e-9)
+    np.testing.assert_allclose(information_terms(side, point), [[s, 0, 0, 0, 0, s]], atol=1e-9)
+    state = CoverageState(point, prior=GeometryPrior(eps=1.0))
+    assert state.total_log_det == 0.0  # log det(1 * Id)
+    state.add_view(nadir, np.array([0]))
+    assert state.total_log_det == pytest.approx(math.log((s + 1) * (s + 1) * 1))
+    j_d = state.geometry_fitness(side, np.array([0]))
+    assert j_d == pytest.approx(math.log((2 * s + 1) * (s + 1) * (s + 1)), rel=1e-12)
+    assert state.fitness("geometry", side, np.array([], dtype=int)) == state.total_log_det
+
+
+def test_information_terms_equal_full_jacobian_products():
+    rng = np.random.default_rng(0)
+    cam = Camera((2, 3, 25), -55, 71, K)
+    points = rng.uniform([-5, -5, 0], [5, 5, 3], size=(30, 3))
+    jac = cam.projection_jacobian(points)
+    full = np.einsum("nki,nkj->nij", jac, jac)
+    packed = information_terms(cam, points)
+    iu = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]
+    np.testing.assert_allclose(packed, np.stack([full[:, i, j] for i, j in iu], axis=1))
+
+
+def test_log_det_packed_matches_slogdet():
+    rng = np.random.default_rng(1)
+    a = rng.normal(size=(200, 4, 3)) * rng.uniform(0.1, 30, size=(200, 1, 1))
+    full = np.einsum("nki,nkj->nij", a, a)
+    packed = np.stack([full[:, 0, 0], full[:, 0, 1], full[:, 0, 2], full[:, 1, 1],
+                       full[:, 1, 2], full[:, 2, 2]], axis=1)
+    sign, expected = np.linalg.slogdet(full + 0.5 * np.eye(3))
+    assert np.all(sign > 0)
+    np.testing.assert_allclose(log_det_packed(packed, 0.5), expected, rtol=1e-10)
+
+
+def test_incremental_state_equals_recomputation():
+    rng = np.random.default_rng(2)
+    points = rng.uniform([0, 0, 0], [10, 10, 2], size=(100, 3))
+    cams = [Camera(rng.uniform([0, 0, 10], [10, 10, 20]), rng.uniform(-90, -40),
+                   rng.uniform(0, 360), K) for _ in range(5)]
+    seen = [np.flatnonzero(c.in_image(points)) for c in cams]
+    state = CoverageState(points)
+    for c, s in zip(cams, seen, strict=True):
+        state.add_view(c, s)
+    counts = np.zeros(100, int)
+    info = np.zeros((100, 3, 3))
+    for c, s in zip(cams, seen, strict=True):
+        counts[s] += 1
+        jac = c.projection_jacobian(points[s])
+        info[s] += np.einsum("nki,nkj->nij", jac, jac)
+    np.testing.assert_array_equal(state.view_counts, counts)
+    np.testing.assert_allclose(state.alpha, VisibilityWeights().alpha(counts))
+    expected = np.linalg.slogdet(info + np.eye(3))[1]
+    np.testing.assert_allclose(state.log_det, expected, rtol=1e-9, atol=1e-9)
+    assert state.total_log_det == pytest.approx(expected.sum(), rel=1e-10)
+
+
+def test_bad_parameters():
+    with pytest.raises(InputError):
+        VisibilityWeights(slope=0)
+    with pytest.raises(InputError):
+        GeometryPrior(eps=-1)
+    with pytest.raises(InputError, match="fitness"):
+        CoverageState(np.zeros((1, 3))).fitness("nope", Camera((0, 0, 1), -90, 0, K), [0])

@@ -1,0 +1,118 @@
+import numpy as np
+import pytest
+from conftest import grid_plane, toy_forest
+
+from nbvplan.camera import Camera, Intrinsics
+from nbvplan.errors import InputError
+from nbvplan.optimize import EvolutionConfig
+from nbvplan.planner import (
+    PlannerConfig,
+    coverage_shares,
+    default_bounds,
+    plan_views,
+    roi_vertex_ids,
+    select_views,
+    view_counts,
+)
+from nbvplan.scene import Scene
+from nbvplan.visibility import VertexVisibility
+
+FAST = EvolutionConfig(population=16, generations=4)
+
+
+def test_plan_is_deterministic_and_thread_independent(toy_scene, intrinsics, nadir_grid):
+    bounds = default_bounds(toy_scene)
+    plans = [plan_views(toy_scene, nadir_grid, intrinsics, 3, bounds, np.random.default_rng(4),
+                        PlannerConfig(evolution=FAST, n_threads=threads))
+             for threads in (1, 2, 2)]
+    cams = [[v.camera for v in p.views] for p in plans]
+    assert cams[0] == cams[1] == cams[2]
+    other = plan_views(toy_scene, nadir_grid, intrinsics, 3, bounds, np.random.default_rng(5),
+                       PlannerConfig(evolution=FAST))
+    assert [v.camera for v in other.views] != cams[0]
+
+
+@pytest.mark.parametrize("fitness", ["visibility", "geometry"])
+def test_planned_views_are_in_bounds_and_consistent(toy_scene, intrinsics, nadir_grid, fitness):
+    bounds = default_bounds(toy_scene, pitch_range_deg=(-80, -30))
+    plan = plan_views(toy_scene, nadir_grid, intrinsics, 3, bounds, np.random.default_rng(0),
+                      PlannerConfig(fitness=fitness, evolution=FAST))
+    assert [v.step for v in plan.views] == [1, 2, 3]
+    assert [v.camera.name for v in plan.views] == ["nbv_01", "nbv_02", "nbv_03"]
+    vis = VertexVisibility(toy_scene)
+    placed = list(nadir_grid)
+    for view in plan.views:
+        c = view.camera
+        assert bounds.x_m[0] <= c.position_m[0] <= bounds.x_m[1]
+        assert bounds.z_m[0] <= c.position_m[2] <= bounds.z_m[1]
+        assert -80 <= c.pitch_deg <= -30 and 0 <= c.yaw_deg < 360
+        assert view.n_seen == len(vis.visible(c))
+        before = vis.view_counts(placed)
+        assert view.n_newly_seen == int(np.sum(before[vis.visible(c)] == 0))
+        assert view.history[-1].max_fitness <= view.fitness + 1e-9
+        placed.append(c)
+    assert plan.cameras == placed
+    assert plan.initial_seen == int(np.count_nonzero(vis.view_counts(nadir_grid)))
+
+
+def test_first_view_reveals_vertices_the_nadir_grid_misses(toy_scene, intrinsics, nadir_grid):
+    plan = plan_views(toy_scene, nadir_grid, intrinsics, 1, default_bounds(toy_scene),
+                      np.random.default_rng(1), PlannerConfig())
+    assert plan.views[0].n_newly_seen > 0
+
+
+def test_select_prefers_an_oblique_photo_over_redundant_nadir_ones(toy_scene, intrinsics,
+                                                                    nadir_grid):
+    candidates = [c.with_pose(c.position_m, -90, 0, name=f"dup_{i}")
+                  for i, c in enumerate(nadir_grid)]
+    candidates.insert(2, Camera((-2, 10, 8), -35, 90, intrinsics, name="oblique"))
+    plan = select_views(toy_scene, nadir_grid, candidates, 2, PlannerConfig())
+    assert plan.views[0].camera.name == "oblique"
+    assert plan.views[0].candidate_index == 2
+    assert plan.views[1].camera.name != "oblique"
+    assert len(select_views(toy_scene, nadir_grid, candidates, 50).views) == len(candidates)
+
+
+def test_ground_roi_uses_labels_or_the_lowest_surface(toy_scene):
+    labelled = roi_vertex_ids(toy_scene, "ground")
+    assert np.all(toy_scene.vertex_labels()[labelled] == 1)
+    unlabelled = Scene.from_arrays(toy_scene.vertices_m, toy_scene.faces)
+    by_height = roi_vertex_ids(unlabelled, "ground")
+    # Same set except trunk/box vertices at z = 0 that touch the ground.
+    assert set(labelled) <= set(by_height)
+    assert np.all(unlabelled.vertices_m[by_height, 2] <= 0.5)
+    with pytest.raises(InputError):
+        roi_vertex_ids(toy_scene, "sky")
+
+
+def test_view_counts_and_shares():
+    vertices, faces = grid_plane(0, 0, 10, 10, 1.0)
+    scene = Scene.from_arrays(vertices, faces)
+    k = Intrinsics.from_hfov(100, 100, 90.0)
+    cams = [Camera((5, 5, 100), -90, 0, k), Camera((5, 5, 100), -90, 0, k)]
+    counts = view_counts(scene, cams)
+    assert counts.tolist() == [2] * len(vertices)
+    assert coverage_shares(counts) == {"0": 0.0, "1": 0.0, "2": 1.0, ">=3": 0.0}
+
+
+def test_bad_views_count(toy_scene, intrinsics, nadir_grid):
+    with pytest.raises(InputError, match="views"):
+        plan_views(toy_scene, nadir_grid, intrinsics, 0, default_bounds(toy_scene),
+                   np.random.default_rng(0))
+    with pytest.raises(InputError, match="candidates"):
+        select_views(toy_scene, nadir_grid, [], 3)
+
+
+def test_plans_at_utm_offsets_match_plans_near_the_origin(intrinsics):
+    offset = np.array([500000.0, 5000000.0, 400.0])
+    near, far = toy_forest(), toy_forest(offset)
+    cams = [Camera((x, y, 15.0), -90, 0, intrinsics) for x, y in [(5, 5), (15, 15)]]
+    far_cams = [c.with_pose(np.add(c.position_m, offset), -90, 0) for c in cams]
+    a = plan_views(near, cams, intrinsics, 2, default_bounds(near), np.random.default_rng(0),
+                   PlannerConfig(evolution=FAST))
+    b = plan_views(far, far_cams, intrinsics, 2, default_bounds(far), np.random.default_rng(0),
+                   PlannerConfig(evolution=FAST))
+    for va, vb in zip(a.views, b.views, strict=True):
+        np.testing.assert_allclose(np.add(va.camera.position_m, offset), vb.camera.position_m,
+                                   atol=1e-3)
+        assert va.n_seen == vb.n_seen

@@ -1,0 +1,95 @@
+import numpy as np
+import pytest
+from conftest import box, combine, grid_plane
+from reference import brute_force_visible
+
+from nbvplan.camera import Camera, Intrinsics
+from nbvplan.scene import Scene
+from nbvplan.visibility import VertexVisibility
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_fast_path_equals_brute_force_on_random_meshes(seed):
+    rng = np.random.default_rng(seed)
+    # A ground grid plus a soup of random triangles floating above it.
+    ground_v, ground_f = grid_plane(0, 0, 10, 10, 1.0)
+    centres = rng.uniform([0, 0, 1], [10, 10, 5], size=(40, 3))
+    soup_v = (centres[:, None, :] + rng.normal(0, 0.6, size=(40, 3, 3))).reshape(-1, 3)
+    soup_f = np.arange(len(soup_v)).reshape(-1, 3)
+    vertices, faces, _ = combine((ground_v, ground_f), (soup_v, soup_f))
+    scene = Scene.from_arrays(vertices, faces)
+    k = Intrinsics.from_hfov(120, 90, rng.uniform(40, 100))
+    vis = VertexVisibility(scene, n_threads=1)
+    for _ in range(4):
+        position = rng.uniform([-3, -3, 6], [13, 13, 15])
+        towards_centre = np.degrees(np.arctan2(5 - position[0], 5 - position[1]))
+        cam = Camera(position, rng.uniform(-90, -30), towards_centre, k)
+        fast = vis.visible(cam)
+        reference = brute_force_visible(scene.vertices_m, scene.faces, cam)
+        # Rays grazing an edge exactly may differ between float32 Embree and float64 numpy;
+        # on these random meshes that is at most a vertex or two.
+        assert len(np.setxor1d(fast, reference)) <= 2
+        assert len(fast) > 10
+
+
+def test_nadir_camera_over_plane_sees_exactly_its_footprint():
+    vertices, faces = grid_plane(-30.25, -30.25, 30.25, 30.25, 0.5)
+    scene = Scene.from_arrays(vertices, faces)
+    k = Intrinsics.from_hfov(200, 100, 60.0)
+    altitude = 12.0
+    cam = Camera((1.0, 2.0, altitude), -90, 0, k)
+    seen = VertexVisibility(scene).visible(cam)
+    half_w = altitude * (k.width_px / 2) / k.focal_px
+    half_h = altitude * (k.height_px / 2) / k.focal_px
+    dx, dy = vertices[:, 0] - 1.0, vertices[:, 1] - 2.0
+    expected = np.flatnonzero((dx >= -half_w) & (dx < half_w) & (dy > -half_h) & (dy <= half_h))
+    np.testing.assert_array_equal(seen, expected)
+    assert len(expected) == pytest.approx((2 * half_w / 0.5) * (2 * half_h / 0.5), rel=0.1)
+
+
+def _segment_crosses_box(origin, targets, lower, upper):
+    """Slab test: does the open segment origin -> target pass through the box interior?"""
+    d = targets - origin
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t0 = (lower - origin) / d
+        t1 = (upper - origin) / d
+    t_near = np.nanmax(np.minimum(t0, t1), axis=1)
+    t_far = np.nanmin(np.maximum(t0, t1), axis=1)
+    return (t_near < t_far) & (t_far > 0) & (t_near < 1)
+
+
+def test_box_hides_exactly_the_ground_in_its_shadow():
+    ground_v, ground_f = grid_plane(-10.1, -10.1, 10.1, 10.1, 0.4)
+    lower, upper = np.array([-2.0, -1.0, 1.0]), np.array([2.0, 1.5, 3.0])
+    vertices, faces, _ = combine((ground_v, ground_f), box(lower, upper))
+    scene = Scene.from_arrays(vertices, faces)
+    cam = Camera((3.0, -4.0, 10.0), -90, 0, Intrinsics.from_hfov(400, 400, 110.0))
+    ground_ids = np.arange(len(ground_v))
+    vis = VertexVisibility(scene, ground_ids)
+    seen = vis.visible(cam)
+    in_image = np.flatnonzero(cam.in_image(ground_v))
+    shadowed = _segment_crosses_box(cam.center_w, ground_v[in_image], lower, upper)
+    np.testing.assert_array_equal(seen, in_image[~shadowed])
+    assert shadowed.sum() > 50  # the case is not vacuous
+
+
+def test_batch_equals_single_and_threads_agree(toy_scene, intrinsics):
+    rng = np.random.default_rng(5)
+    cams = [Camera(rng.uniform([0, 0, 8], [20, 20, 25]), rng.uniform(-90, -20),
+                   rng.uniform(0, 360), intrinsics) for _ in range(12)]
+    one = VertexVisibility(toy_scene, n_threads=1)
+    two = VertexVisibility(toy_scene, n_threads=2)
+    singles = [one.visible(c) for c in cams]
+    for a, b, c in zip(singles, one.visible_batch(cams), two.visible_batch(cams), strict=True):
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(a, c)
+    counts = two.view_counts(cams)
+    assert counts.sum() == sum(len(s) for s in singles)
+
+
+def test_subset_indices_refer_to_the_subset(toy_scene, intrinsics):
+    cam = Camera((10, 10, 20), -90, 0, intrinsics)
+    full = VertexVisibility(toy_scene).visible(cam)
+    subset_ids = np.arange(0, toy_scene.n_vertices, 3)
+    sub = VertexVisibility(toy_scene, subset_ids).visible(cam)
+    np.testing.assert_array_equal(subset_ids[sub], np.intersect1d(full, subset_ids))
