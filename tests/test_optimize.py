@@ -59,8 +59,7 @@ def test_ea_reaches_the_dense_grid_optimum_on_a_toy_scene(fitness):
     state = _GreedyState(scene, initial, PlannerConfig(fitness=fitness), "all")
 
     def objective(genes):
-        cams = [Camera(g[:3], g[3], g[4], k) for g in genes]
-        return state.score(cams, state.visibility.visible_batch(cams))
+        return state.score_poses([Camera(g[:3], g[3], g[4], k) for g in genes])
 
     grid = np.array(list(itertools.product(np.linspace(0, 20, 7), np.linspace(0, 20, 7),
                                            np.linspace(6, 16, 3), np.linspace(-90, -20, 5),

@@ -93,3 +93,16 @@ def test_subset_indices_refer_to_the_subset(toy_scene, intrinsics):
     subset_ids = np.arange(0, toy_scene.n_vertices, 3)
     sub = VertexVisibility(toy_scene, subset_ids).visible(cam)
     np.testing.assert_array_equal(subset_ids[sub], np.intersect1d(full, subset_ids))
+
+
+def test_cell_culled_frustum_equals_the_camera_in_image_test(toy_scene, intrinsics):
+    rng = np.random.default_rng(11)
+    vis = VertexVisibility(toy_scene)
+    sizes = []
+    for _ in range(40):
+        cam = Camera(rng.uniform([-10, -10, 1], [30, 30, 30]), rng.uniform(-90, 30),
+                     rng.uniform(0, 360), intrinsics)
+        expected = np.flatnonzero(cam.in_image(vis.points_w))
+        np.testing.assert_array_equal(vis.in_frustum(cam), expected)
+        sizes.append(len(expected))
+    assert min(sizes) == 0 and max(sizes) > 100  # both empty and busy views were exercised

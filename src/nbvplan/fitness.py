@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from nbvplan.camera import Camera, projection_jacobian
+from nbvplan.camera import Camera
 from nbvplan.errors import InputError
 
 FITNESS_KINDS = ("visibility", "geometry")
@@ -63,6 +63,11 @@ class GeometryPrior:
 def information_terms(camera: Camera, points_w: np.ndarray) -> np.ndarray:
     """A^T A for each point seen by ``camera``, packed as the 6 unique entries.
 
+    With camera-frame point (x', y', z'), a = x'/z', b = y'/z', s = f/z' and R's rows r0, r1, r2,
+    ``A^T A = s^2 [r0 r0^T + r1 r1^T - a (r0 r2^T + r2 r0^T) - b (r1 r2^T + r2 r1^T)
+    + (a^2 + b^2) r2 r2^T]``: four fixed matrices per camera, weighted per point, one small
+    matrix product instead of forming each 2x3 Jacobian.
+
     Parameters
     ----------
     points_w : (V, 3) float, metres, world frame; points in front of the camera
@@ -71,15 +76,25 @@ def information_terms(camera: Camera, points_w: np.ndarray) -> np.ndarray:
     -------
     (V, 6) float64, px^2/m^2, entries (xx, xy, xz, yy, yz, zz) of the symmetric 3x3 matrix.
     """
-    jac = projection_jacobian(camera.to_camera_frame(points_w), camera.rotation_cam_from_world,
-                              camera.intrinsics.focal_px)
-    u, v = jac[:, 0], jac[:, 1]
-    return np.column_stack([u[:, 0] * u[:, 0] + v[:, 0] * v[:, 0],
-                            u[:, 0] * u[:, 1] + v[:, 0] * v[:, 1],
-                            u[:, 0] * u[:, 2] + v[:, 0] * v[:, 2],
-                            u[:, 1] * u[:, 1] + v[:, 1] * v[:, 1],
-                            u[:, 1] * u[:, 2] + v[:, 1] * v[:, 2],
-                            u[:, 2] * u[:, 2] + v[:, 2] * v[:, 2]])
+    rotation = camera.rotation_cam_from_world
+    points_c = (np.asarray(points_w, dtype=np.float64) - camera.center_w) @ rotation.T
+    inv_z = 1.0 / points_c[:, 2]
+    a = points_c[:, 0] * inv_z
+    b = points_c[:, 1] * inv_z
+    s2 = (camera.intrinsics.focal_px * inv_z) ** 2
+    weights = np.column_stack([s2, -a * s2, -b * s2, (a * a + b * b) * s2])
+    return weights @ _basis_matrices(rotation)
+
+
+_PACKED = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+
+
+def _basis_matrices(rotation: np.ndarray) -> np.ndarray:
+    """(4, 6) packed r0r0'+r1r1', r0r2'+r2r0', r1r2'+r2r1', r2r2' for one camera rotation."""
+    r0, r1, r2 = rotation
+    mats = (np.outer(r0, r0) + np.outer(r1, r1), np.outer(r0, r2) + np.outer(r2, r0),
+            np.outer(r1, r2) + np.outer(r2, r1), np.outer(r2, r2))
+    return np.array([[m[i, j] for i, j in _PACKED] for m in mats])
 
 
 def log_det_packed(packed: np.ndarray, eps: float) -> np.ndarray:

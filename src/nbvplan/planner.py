@@ -17,7 +17,7 @@ from nbvplan.errors import InputError
 from nbvplan.fitness import FITNESS_KINDS, CoverageState, GeometryPrior, VisibilityWeights
 from nbvplan.optimize import EvolutionConfig, GenerationStats, SearchBounds, evolve
 from nbvplan.scene import DEFAULT_SEGMENT_EPSILON, FaceLabel, Scene
-from nbvplan.visibility import VertexVisibility
+from nbvplan.visibility import VertexVisibility, single_threaded_blas
 
 ROI_KINDS = ("all", "ground")
 
@@ -154,8 +154,16 @@ class _GreedyState:
         self.initial_seen = int(np.count_nonzero(self.coverage.view_counts))
         self.views: list[PlannedView] = []
 
+    def fitness(self, camera: Camera, visible: np.ndarray) -> float:
+        return self.coverage.fitness(self.config.fitness, camera, visible)
+
+    def score_poses(self, cameras: Sequence[Camera]) -> np.ndarray:
+        """Fitness of each camera (visibility and fitness together on the batch's threads)."""
+        return np.array(self.visibility.map_visible(cameras, self.fitness))
+
     def score(self, cameras: Sequence[Camera], seen: Sequence[np.ndarray]) -> np.ndarray:
-        return np.array([self.coverage.fitness(self.config.fitness, camera, visible)
+        """Fitness of cameras whose visibility is already known."""
+        return np.array([self.fitness(camera, visible)
                          for camera, visible in zip(cameras, seen, strict=True)])
 
     def place(self, step: int, camera: Camera, seen: np.ndarray, fitness: float,
@@ -204,15 +212,15 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
     state = _GreedyState(scene, initial, config, roi)
 
     def objective(genes: np.ndarray) -> np.ndarray:
-        cameras = [Camera(g[:3], g[3], g[4], intrinsics) for g in genes]
-        return state.score(cameras, state.visibility.visible_batch(cameras))
+        return state.score_poses([Camera(g[:3], g[3], g[4], intrinsics) for g in genes])
 
     for step in range(first_step, first_step + n_views):
         def report(stats: GenerationStats, step=step) -> None:
             if on_generation is not None:
                 on_generation(step, stats)
 
-        result = evolve(objective, bounds, config.evolution, rng, report)
+        with single_threaded_blas():
+            result = evolve(objective, bounds, config.evolution, rng, report)
         x, y, z, pitch, yaw = result.genes
         camera = Camera((x, y, z), pitch, yaw, intrinsics, name=f"nbv_{step:02d}")
         seen = state.visibility.visible(camera)
@@ -241,7 +249,9 @@ def select_views(scene: Scene, initial: Sequence[Camera], candidates: Sequence[C
     seen = state.visibility.visible_batch(candidates)
     remaining = list(range(len(candidates)))
     for step in range(1, min(n_views, len(candidates)) + 1):
-        scores = state.score([candidates[i] for i in remaining], [seen[i] for i in remaining])
+        with single_threaded_blas():
+            scores = state.score([candidates[i] for i in remaining],
+                                 [seen[i] for i in remaining])
         pick = remaining.pop(int(np.argmax(scores)))
         view = state.place(step, candidates[pick], seen[pick], float(scores.max()),
                            n_evaluations=len(scores), candidate_index=pick)

@@ -8,14 +8,33 @@ vertex's own faces do not count, crosses no face of the mesh.
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from typing import TypeVar
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from nbvplan.camera import Camera, image_mask
+from nbvplan.camera import Camera
 from nbvplan.scene import DEFAULT_SEGMENT_EPSILON, Scene
+
+T = TypeVar("T")
+
+
+MIN_DEPTH_M = 1e-3
+"""Vertices nearer than this along the viewing direction are outside the image."""
+
+CELL_SIZE_M = 2.0
+"""Edge of the cubic cells that the frustum cull rejects wholesale."""
+
+
+def single_threaded_blas():
+    """Context: numpy's BLAS on one thread.
+
+    OpenBLAS otherwise wakes extra threads for the many small (N, 3) x (3, 3) products of the
+    hot path; on 2 cores that made J_d 8x slower and halved the thread scaling of a batch.
+    """
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 def default_thread_count() -> int:
@@ -49,21 +68,28 @@ class VertexVisibility:
         """(K, 3) float64, metres, mesh frame: the vertices under test."""
         self.epsilon = epsilon
         self.n_threads = default_thread_count() if n_threads is None else max(1, int(n_threads))
+        self._cells = _CellIndex(self.points_w)
 
     @property
     def n_points(self) -> int:
         return len(self.vertex_ids)
 
     def in_frustum(self, camera: Camera) -> np.ndarray:
-        """(M,) int64 indices (into the subset) of the vertices inside the camera's image."""
-        points_c = (self.points_w - camera.center_w) @ camera.rotation_cam_from_world.T
-        depth = points_c[:, 2]
-        k = camera.intrinsics
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inv = 1.0 / depth
-            pixels = np.column_stack([k.focal_px * points_c[:, 0] * inv + k.cx_px,
-                                      k.focal_px * points_c[:, 1] * inv + k.cy_px])
-        return np.flatnonzero(image_mask(pixels, depth, k))
+        """(M,) int64 sorted indices (into the subset) of the vertices inside the camera's image.
+
+        Whole cells of vertices outside one of the frustum's planes are skipped first; the
+        survivors get the same test as :func:`nbvplan.camera.image_mask`, written without a
+        division: 0 <= f x + cx z < W z and 0 <= f y + cy z < H z, with z > MIN_DEPTH_M.
+        """
+        normals = _frustum_normals(camera)
+        order = self._cells.candidates(camera.center_w, normals)
+        offsets = self.points_w[order] - camera.center_w
+        inside = offsets @ normals[0] > MIN_DEPTH_M
+        for normal in normals[1:3]:
+            inside &= offsets @ normal >= 0.0
+        for normal in normals[3:]:
+            inside &= offsets @ normal > 0.0
+        return np.sort(order[inside])
 
     def visible(self, camera: Camera) -> np.ndarray:
         """(V,) int64 sorted indices (into the subset) of the vertices the camera sees."""
@@ -74,13 +100,25 @@ class VertexVisibility:
 
     def visible_batch(self, cameras: Sequence[Camera]) -> list[np.ndarray]:
         """:meth:`visible` for each camera, threads over cameras; same order as ``cameras``."""
+        return self.map_visible(cameras, lambda camera, visible: visible)
+
+    def map_visible(self, cameras: Sequence[Camera],
+                    function: Callable[[Camera, np.ndarray], T]) -> list[T]:
+        """``function(camera, visible(camera))`` for each camera, on the batch's threads.
+
+        Scoring inside the worker threads parallelises the fitness as well as the ray queries;
+        ``function`` must only read shared state.
+        """
         cameras = list(cameras)
-        # numpy's OpenBLAS otherwise spins extra threads on the small matmuls and halves scaling.
-        with threadpool_limits(limits=1, user_api="blas"):
+
+        def work(camera: Camera) -> T:
+            return function(camera, self.visible(camera))
+
+        with single_threaded_blas():
             if self.n_threads == 1 or len(cameras) < 2:
-                return [self.visible(camera) for camera in cameras]
+                return [work(camera) for camera in cameras]
             with ThreadPoolExecutor(max_workers=min(self.n_threads, len(cameras))) as pool:
-                return list(pool.map(self.visible, cameras))
+                return list(pool.map(work, cameras))
 
     def view_counts(self, cameras: Sequence[Camera]) -> np.ndarray:
         """(K,) int64: how many of ``cameras`` see each vertex of the subset."""
@@ -88,3 +126,66 @@ class VertexVisibility:
         for seen in self.visible_batch(cameras):
             counts[seen] += 1
         return counts
+
+
+def _frustum_normals(camera: Camera) -> np.ndarray:
+    """(5, 3) world-frame normals of the image frustum, facing inwards.
+
+    Row 0 is the viewing direction (the near plane); rows 1-4 bound u >= 0, v >= 0, u < W and
+    v < H: a point p is inside when (p - centre) . n >= 0 (> 0 for the far sides and the near
+    plane's MIN_DEPTH_M).
+    """
+    right, down, forward = camera.rotation_cam_from_world
+    k = camera.intrinsics
+    return np.stack([forward,
+                     k.focal_px * right + k.cx_px * forward,
+                     k.focal_px * down + k.cy_px * forward,
+                     -k.focal_px * right + (k.width_px - k.cx_px) * forward,
+                     -k.focal_px * down + (k.height_px - k.cy_px) * forward])
+
+
+class _CellIndex:
+    """Vertices bucketed into cubic cells, so a frustum cull can reject whole cells at once.
+
+    ``order`` lists the vertex indices cell by cell; cell c owns ``order[start[c]:stop[c]]``.
+    """
+
+    def __init__(self, points_w: np.ndarray, cell_m: float = CELL_SIZE_M):
+        if len(points_w) == 0:
+            self.order = np.zeros(0, dtype=np.int64)
+            self.start = self.stop = np.zeros(0, dtype=np.int64)
+            self.corners = np.zeros((0, 8, 3))
+            return
+        keys = np.floor((points_w - points_w.min(axis=0)) / cell_m).astype(np.int64)
+        _, cell_of_point = np.unique(keys, axis=0, return_inverse=True)
+        cell_of_point = cell_of_point.ravel()
+        self.order = np.argsort(cell_of_point, kind="stable")
+        counts = np.bincount(cell_of_point)
+        self.stop = np.cumsum(counts)
+        self.start = self.stop - counts
+        lower = np.full((len(counts), 3), np.inf)
+        upper = np.full((len(counts), 3), -np.inf)
+        np.minimum.at(lower, cell_of_point, points_w)
+        np.maximum.at(upper, cell_of_point, points_w)
+        pick = np.array([[i >> 0 & 1, i >> 1 & 1, i >> 2 & 1] for i in range(8)], dtype=bool)
+        self.corners = np.where(pick[None], upper[:, None, :], lower[:, None, :])
+
+    def candidates(self, centre_w: np.ndarray, normals: np.ndarray) -> np.ndarray:
+        """Vertex indices of the cells not wholly outside one of the frustum's planes."""
+        if len(self.order) == 0:
+            return self.order
+        # (C, 8, 5): signed distance-like values of every cell corner to every plane.
+        side = (self.corners - centre_w) @ normals.T
+        outside = np.any(np.all(side < 0.0, axis=1), axis=1)
+        keep = np.flatnonzero(~outside)
+        if len(keep) == len(self.start):
+            return self.order
+        if len(keep) == 0:
+            return self.order[:0]
+        lengths = self.stop[keep] - self.start[keep]
+        # Concatenated aranges of the kept cells' slices of ``order``.
+        steps = np.ones(int(lengths.sum()), dtype=np.int64)
+        heads = np.cumsum(lengths)[:-1]
+        steps[0] = self.start[keep[0]]
+        steps[heads] = self.start[keep[1:]] - self.stop[keep[:-1]] + 1
+        return self.order[np.cumsum(steps)]
