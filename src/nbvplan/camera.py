@@ -21,6 +21,12 @@ PITCH_LIMIT_DEG = 90.0
 YAW_LIMIT_DEG = 360.0
 """Yaw is accepted in [-360, 360] degrees, the widest range drone firmware reports."""
 
+MAX_IMAGE_SIDE_PX = 1_000_000
+"""Largest accepted image width or height in pixels."""
+
+MIN_HFOV_DEG = 1e-3
+"""Smallest accepted horizontal field of view (a smaller one is a unit mistake)."""
+
 
 @dataclass(frozen=True)
 class Intrinsics:
@@ -47,8 +53,10 @@ class Intrinsics:
         if self.cy_px is None:
             object.__setattr__(self, "cy_px", self.height_px / 2.0)
         for name in ("cx_px", "cy_px"):
-            if not math.isfinite(float(getattr(self, name))):
-                raise InputError("", name, "must be finite")
+            value = getattr(self, name)
+            if not (_is_number(value) and math.isfinite(float(value))):
+                raise InputError("", name, f"must be a finite number, got {value!r}")
+            object.__setattr__(self, name, float(value))
         object.__setattr__(self, "focal_px", float(self.focal_px))
         object.__setattr__(self, "width_px", int(self.width_px))
         object.__setattr__(self, "height_px", int(self.height_px))
@@ -56,8 +64,8 @@ class Intrinsics:
     @classmethod
     def from_hfov(cls, width_px: int, height_px: int, hfov_deg: float) -> Intrinsics:
         """Intrinsics from a horizontal field of view in degrees, in (0, 180)."""
-        if not (isinstance(hfov_deg, int | float) and math.isfinite(hfov_deg)
-                and 0.0 < hfov_deg < 180.0):
+        if not (_is_number(hfov_deg) and math.isfinite(hfov_deg)
+                and MIN_HFOV_DEG <= hfov_deg < 180.0):
             raise InputError("", "hfov_deg", f"must be in (0, 180) degrees, got {hfov_deg!r}")
         _check_image_size("width_px", width_px)
         focal_px = (width_px / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
@@ -95,8 +103,10 @@ def _finite_positive(value: object) -> bool:
 
 
 def _check_image_size(name: str, value: object) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value <= 0:
-        raise InputError("", name, f"must be a positive integer, got {value!r}")
+    if (isinstance(value, bool) or not isinstance(value, int | np.integer)
+            or not 0 < value <= MAX_IMAGE_SIDE_PX):
+        raise InputError("", name, f"must be an integer in 1..{MAX_IMAGE_SIDE_PX}, "
+                         f"got {value!r}")
 
 
 def rotation_cam_from_world(pitch_rad: np.ndarray | float,
@@ -140,7 +150,12 @@ class Camera:
     _rotation: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        position = tuple(float(c) for c in np.asarray(self.position_m, dtype=np.float64).ravel())
+        try:
+            position = tuple(float(c) for c in
+                             np.asarray(self.position_m, dtype=np.float64).ravel())
+        except (TypeError, ValueError):
+            raise InputError("", "position_m", f"must be 3 numbers, got {self.position_m!r}"
+                             ) from None
         if len(position) != 3:
             raise InputError("", "position_m", f"needs 3 coordinates, got {len(position)}")
         if not all(math.isfinite(c) for c in position):

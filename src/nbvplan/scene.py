@@ -88,12 +88,14 @@ class Scene:
                              f"(first at index {int(np.flatnonzero(bad)[0])})")
         try:
             faces_arr = np.asarray(faces)
-            if faces_arr.size and not np.issubdtype(faces_arr.dtype, np.integer):
-                if not np.all(np.isfinite(faces_arr)) or np.any(faces_arr != np.round(faces_arr)):
-                    raise InputError(source, "faces", "indices must be integers")
+            integral = (faces_arr.size == 0 or np.issubdtype(faces_arr.dtype, np.integer)
+                        or (np.all(np.isfinite(faces_arr))
+                            and np.all(faces_arr == np.round(faces_arr))))
             faces_arr = faces_arr.astype(np.int64)
         except (TypeError, ValueError, OverflowError) as exc:
             raise InputError(source, "faces", f"not integer indices ({exc})") from None
+        if not integral:
+            raise InputError(source, "faces", "indices must be integers")
         if faces_arr.size == 0:
             raise InputError(source, "faces", "the mesh has no faces")
         if faces_arr.ndim != 2 or faces_arr.shape[1] != 3:

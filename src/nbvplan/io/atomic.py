@@ -30,7 +30,8 @@ def ensure_writable_dir(directory: str | os.PathLike, option: str = "--out") -> 
         with tempfile.NamedTemporaryFile(dir=path, prefix=".nbvplan-probe-"):
             pass
     except OSError as exc:
-        raise InputError(str(path), option, f"cannot write into the folder ({exc.strerror})") from None
+        raise InputError(str(path), option,
+                         f"cannot write into the folder ({exc.strerror})") from None
     return path
 
 

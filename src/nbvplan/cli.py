@@ -1,0 +1,327 @@
+"""The ``nbvplan`` command line: parses, calls the core, writes files, prints.
+
+Every command checks all of its input before it computes anything and writes its outputs only
+at the end, each atomically, so bad input or Ctrl-C never leaves a half-written file. Bad input
+is one line on stderr naming the file (or option) and the field, and exit code 2.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import sys
+from collections.abc import Callable
+from enum import StrEnum
+from pathlib import Path
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from nbvplan.errors import InputError
+
+app = typer.Typer(
+    help="Plan next-best views for a drone camera that must see the ground under a forest canopy.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+console = Console(stderr=True)
+out_console = Console()
+
+
+class Fitness(StrEnum):
+    visibility = "visibility"
+    geometry = "geometry"
+
+
+class Roi(StrEnum):
+    all = "all"
+    ground = "ground"
+
+
+def handles_input_errors(command: Callable) -> Callable:
+    """Turn our input errors into one line and exit 2, and Ctrl-C into a clean stop."""
+
+    @functools.wraps(command)
+    def wrapper(*args, **kwargs):
+        try:
+            return command(*args, **kwargs)
+        except InputError as error:
+            console.print(f"[bold red]error:[/] {error}", highlight=False, soft_wrap=True)
+            raise typer.Exit(2) from None
+        except KeyboardInterrupt:
+            console.print("[yellow]interrupted:[/] nothing was written for the unfinished step")
+            raise typer.Exit(130) from None
+
+    return wrapper
+
+
+def parse_numbers(text: str | None, count: int, option: str) -> tuple[float, ...] | None:
+    """``"a,b,c"`` -> floats, checked for count and finiteness; None stays None."""
+    if text is None:
+        return None
+    parts = [p.strip() for p in text.split(",")]
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        raise InputError(option, "", f"expected {count} comma-separated numbers, "
+                         f"got {text!r}") from None
+    if len(values) != count:
+        raise InputError(option, "", f"expected {count} comma-separated numbers, "
+                         f"got {len(values)}")
+    if not all(math.isfinite(v) for v in values):
+        raise InputError(option, "", f"numbers must be finite, got {text!r}")
+    return values
+
+
+def check_positive(value: int, option: str, minimum: int = 1) -> None:
+    if value < minimum:
+        raise InputError(option, "", f"must be >= {minimum}, got {value}")
+
+
+def progress_bars() -> Progress:
+    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                    TextColumn("{task.fields[info]}"), TimeElapsedColumn(), console=console)
+
+
+def summary_table(plan, title: str) -> Table:
+    table = Table(title=title)
+    for column in ("step", "name", "x (m)", "y (m)", "z (m)", "pitch", "yaw", "fitness",
+                   "seen", "new"):
+        table.add_column(column, justify="right")
+    for view in plan.views:
+        c = view.camera
+        table.add_row(str(view.step), c.name, *(f"{v:.1f}" for v in c.position_m),
+                      f"{c.pitch_deg:.1f}", f"{c.yaw_deg:.1f}", f"{view.fitness:.4g}",
+                      str(view.n_seen), str(view.n_newly_seen))
+    return table
+
+
+def parse_camera_model(text: str | None):
+    """``"W,H,HFOV"`` -> Intrinsics for pose CSVs (which carry no intrinsics); None stays None."""
+    from nbvplan.camera import Intrinsics
+
+    values = parse_numbers(text, 3, "--camera-model")
+    if values is None:
+        return None
+    width, height, hfov = values
+    if width != int(width) or height != int(height):
+        raise InputError("--camera-model", "", "width and height must be whole pixels")
+    try:
+        return Intrinsics.from_hfov(int(width), int(height), hfov)
+    except InputError as error:
+        raise InputError("--camera-model", error.field, error.message) from None
+
+
+def load_inputs(mesh: Path, cameras: Path, camera_model: str | None = None):
+    """Mesh and camera file, validated (both raise InputError naming the file)."""
+    from nbvplan.io.cameras import read_camera_file
+    from nbvplan.io.mesh import load_scene
+
+    intrinsics = parse_camera_model(camera_model)
+    camera_file = read_camera_file(cameras, intrinsics=intrinsics)
+    scene = load_scene(mesh)
+    return scene, camera_file
+
+
+def placed_records(camera_file):
+    """The records of cameras already flown or planned (candidates are not placed)."""
+    return [r for r in camera_file.cameras if r.role in ("initial", "planned")]
+
+
+CAMERA_MODEL_OPTION = typer.Option(
+    None, "--camera-model", help="WIDTH_PX,HEIGHT_PX,HFOV_DEG of the camera, needed when "
+    "--cameras is a pose CSV (name,x,y,z,pitch_deg,yaw_deg).")
+MESH_HELP = "Scene mesh (PLY, OBJ, STL or GLB), metres, the same frame as the cameras."
+CAMERAS_HELP = "Camera file (JSON, see README) or pose CSV with the cameras already placed."
+
+
+@app.command()
+@handles_input_errors
+def plan(
+    mesh: Path = typer.Argument(..., help=MESH_HELP),
+    cameras: Path = typer.Option(..., "--cameras", help=CAMERAS_HELP),
+    camera_model: str = CAMERA_MODEL_OPTION,
+    out: Path = typer.Option(..., "--out", help="Output folder (created if needed)."),
+    views: int = typer.Option(20, "--views", help="How many next best views to plan."),
+    fitness: Fitness = typer.Option(Fitness.visibility, "--fitness",
+                                    help="visibility = J_v (paper eq. 4), geometry = J_d."),
+    area: str = typer.Option(None, "--area", help="X0,Y0,X1,Y1: camera x/y bounds in metres "
+                             "(default: the mesh footprint)."),
+    z_range: str = typer.Option(None, "--z-range", help="ZMIN,ZMAX: camera altitude band in "
+                                "the mesh frame (default: 5 to 25 m above the mesh's top)."),
+    pitch_range: str = typer.Option("-90,-20", "--pitch-range",
+                                    help="MIN,MAX gimbal pitch in degrees (-90 = nadir)."),
+    population: int = typer.Option(50, "--population", help="EA population size."),
+    generations: int = typer.Option(20, "--generations", help="EA generations."),
+    roi: Roi = typer.Option(Roi.all, "--roi", help="Vertices the fitness counts: all, or "
+                            "ground (where people lie)."),
+    threads: int = typer.Option(None, "--threads", help="Threads (default: all cores)."),
+    seed: int = typer.Option(0, "--seed", help="Random seed; the same seed gives the same plan."),
+) -> None:
+    """Plan next best views with the evolutionary search.
+
+    Example: nbvplan plan scene.ply --cameras cameras.json --views 20 --out plan/
+    """
+    from nbvplan.io.atomic import ensure_writable_dir
+    from nbvplan.optimize import EvolutionConfig
+    from nbvplan.planner import PlannerConfig, default_bounds, plan_views
+
+    check_positive(views, "--views")
+    check_positive(population, "--population", 2)
+    check_positive(generations, "--generations", 0)
+    if threads is not None:
+        check_positive(threads, "--threads")
+    area_m = parse_numbers(area, 4, "--area")
+    if area_m is not None and (area_m[0] > area_m[2] or area_m[1] > area_m[3]):
+        raise InputError("--area", "", "needs X0 <= X1 and Y0 <= Y1")
+    z_m = parse_numbers(z_range, 2, "--z-range")
+    pitch = parse_numbers(pitch_range, 2, "--pitch-range")
+    scene, camera_file = load_inputs(mesh, cameras, camera_model)
+    out_dir = ensure_writable_dir(out)
+    placed = placed_records(camera_file)
+    bounds = default_bounds(scene, area_m, z_m, pitch)
+    config = PlannerConfig(fitness=fitness.value, n_threads=threads,
+                           evolution=EvolutionConfig(population=population,
+                                                     generations=generations))
+    first_step = 1 + max((r.step or 0 for r in placed if r.role == "planned"), default=0)
+    rng = np.random.default_rng(seed)
+
+    with progress_bars() as progress:
+        view_task = progress.add_task("views", total=views, info="")
+        gen_task = progress.add_task("  generations", total=generations + 1, info="")
+
+        def on_generation(step: int, stats) -> None:
+            if stats.generation == 0:
+                progress.reset(gen_task, total=generations + 1)
+            progress.update(gen_task, advance=1, info=f"max {stats.max_fitness:.4g}")
+
+        def on_view(view) -> None:
+            progress.update(view_task, advance=1, info=f"last fitness {view.fitness:.4g}")
+
+        result = plan_views(scene, [r.camera for r in placed], camera_file.intrinsics, views,
+                            bounds, rng, config, roi=roi.value, on_view=on_view,
+                            on_generation=on_generation, first_step=first_step)
+
+    write_plan_outputs(out_dir, result, camera_file, placed)
+    out_console.print(summary_table(result, f"{views} views, {fitness.value} fitness"))
+    out_console.print(f"ROI vertices: {result.n_roi_vertices}; seen by the initial cameras: "
+                      f"{result.initial_seen}; after planning: "
+                      f"{result.initial_seen + sum(v.n_newly_seen for v in result.views)}")
+    out_console.print(f"wrote {out_dir / 'plan.json'} and {out_dir / 'convergence.png'}")
+
+
+def write_plan_outputs(out_dir: Path, result, camera_file, placed) -> None:
+    from nbvplan.io.cameras import write_camera_file
+    from nbvplan.io.plan_file import plan_camera_file
+    from nbvplan.report.figures import convergence_figure, representative_steps
+
+    write_camera_file(out_dir / "plan.json",
+                      plan_camera_file(result, camera_file.intrinsics, placed,
+                                       camera_file.origin))
+    if result.views and result.views[0].history:
+        by_step = {view.step: view for view in result.views}
+        steps = [result.views[i - 1].step for i in representative_steps(len(result.views))]
+        convergence_figure({s: [(g.max_fitness, g.mean_fitness) for g in by_step[s].history]
+                            for s in steps}, out_dir / "convergence.png",
+                           title=f"EA convergence ({result.fitness} fitness)")
+
+
+@app.command()
+@handles_input_errors
+def select(
+    mesh: Path = typer.Argument(..., help=MESH_HELP),
+    cameras: Path = typer.Option(..., "--cameras", help=CAMERAS_HELP),
+    camera_model: str = CAMERA_MODEL_OPTION,
+    candidates: Path = typer.Option(..., "--candidates",
+                                    help="Camera file with the candidate cameras (e.g. photos)."),
+    out: Path = typer.Option(..., "--out", help="Output folder (created if needed)."),
+    views: int = typer.Option(20, "--views", help="How many candidates to pick."),
+    fitness: Fitness = typer.Option(Fitness.visibility, "--fitness"),
+    roi: Roi = typer.Option(Roi.all, "--roi"),
+    threads: int = typer.Option(None, "--threads", help="Threads (default: all cores)."),
+    seed: int = typer.Option(0, "--seed", help="Unused by brute force; accepted for symmetry."),
+) -> None:
+    """Pick the best of a finite set of candidate cameras, greedily (brute force).
+
+    Example: nbvplan select scene.ply --cameras initial.json --candidates photos.json --out sel/
+    """
+    from nbvplan.io.atomic import ensure_writable_dir
+    from nbvplan.io.cameras import read_camera_file
+    from nbvplan.io.plan_file import write_ranking_csv
+    from nbvplan.planner import PlannerConfig, select_views
+
+    check_positive(views, "--views")
+    if threads is not None:
+        check_positive(threads, "--threads")
+    scene, camera_file = load_inputs(mesh, cameras, camera_model)
+    candidate_file = read_camera_file(candidates, intrinsics=parse_camera_model(camera_model),
+                                      role="candidate")
+    out_dir = ensure_writable_dir(out)
+    pool = [r.camera for r in candidate_file.cameras]
+    placed = placed_records(camera_file)
+    config = PlannerConfig(fitness=fitness.value, n_threads=threads)
+    with progress_bars() as progress:
+        task = progress.add_task("views", total=min(views, len(pool)), info="")
+        result = select_views(scene, [r.camera for r in placed], pool, views, config,
+                              roi=roi.value,
+                              on_view=lambda v: progress.update(task, advance=1,
+                                                                info=v.camera.name))
+    write_plan_outputs(out_dir, result, camera_file, placed)
+    write_ranking_csv(out_dir / "ranking.csv", result, [c.name for c in pool])
+    out_console.print(summary_table(result, f"{len(result.views)} of {len(pool)} candidates"))
+    out_console.print(f"wrote {out_dir / 'plan.json'} and {out_dir / 'ranking.csv'}")
+
+
+@app.command()
+@handles_input_errors
+def coverage(
+    mesh: Path = typer.Argument(..., help=MESH_HELP),
+    cameras: Path = typer.Option(..., "--cameras", help=CAMERAS_HELP),
+    camera_model: str = CAMERA_MODEL_OPTION,
+    out: Path = typer.Option(..., "--out", help="Output PLY with per-vertex camera counts."),
+    threads: int = typer.Option(None, "--threads", help="Threads (default: all cores)."),
+    seed: int = typer.Option(0, "--seed", help="Unused (coverage is deterministic)."),
+) -> None:
+    """Count, per mesh vertex, the cameras that see it; write a coloured PLY.
+
+    Example: nbvplan coverage scene.ply --cameras plan/plan.json --out coverage.ply
+    """
+    from nbvplan.io.atomic import ensure_writable_dir
+    from nbvplan.io.mesh import coverage_colors, write_ply
+    from nbvplan.planner import coverage_shares, view_counts
+
+    if threads is not None:
+        check_positive(threads, "--threads")
+    if out.suffix.lower() != ".ply":
+        raise InputError(str(out), "--out", "coverage is written as a .ply file")
+    scene, camera_file = load_inputs(mesh, cameras, camera_model)
+    ensure_writable_dir(out.parent)
+    counts = view_counts(scene, camera_file.all_cameras(), n_threads=threads)
+    write_ply(out, scene.vertices_m, scene.faces, face_labels=scene.face_labels,
+              vertex_colors=coverage_colors(counts),
+              vertex_scalars={"camera_count": counts.astype(np.float32)})
+    shares = coverage_shares(counts)
+    table = Table(title=f"coverage of {scene.n_vertices} vertices by "
+                        f"{len(camera_file.cameras)} cameras")
+    for key in shares:
+        table.add_column(f"seen by {key}", justify="right")
+    table.add_row(*(f"{100 * v:.1f} %" for v in shares.values()))
+    out_console.print(table)
+    out_console.print(f"wrote {out}")
+
+
+def main() -> None:
+    """Console-script entry point."""
+    try:
+        app()
+    except InputError as error:  # raised outside a command (never expected; belt and braces)
+        console.print(f"[bold red]error:[/] {error}", highlight=False)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,58 @@
+"""A Plan as a camera file (``plan.json``) and as a ranking CSV.
+
+``plan.json`` is an ordinary camera file: the cameras that were already placed (as they came
+in), then the planned ones with ``role: planned``, ``step`` and ``fitness``, plus per-view numbers
+as extra keys (``n_seen``, ``n_newly_seen``, ``n_evaluations`` and the search ``history`` as
+[max, mean] per generation), so a plan can be fed back to plan more views.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from collections.abc import Sequence
+from pathlib import Path
+
+from nbvplan.camera import Intrinsics
+from nbvplan.io.atomic import write_text_atomic
+from nbvplan.io.cameras import CameraFile, CameraRecord, GeoOrigin
+from nbvplan.planner import Plan, PlannedView
+
+
+def planned_record(view: PlannedView) -> CameraRecord:
+    """The camera-file record of one planned view."""
+    extra = {"n_seen": view.n_seen, "n_newly_seen": view.n_newly_seen,
+             "n_evaluations": view.n_evaluations}
+    if view.history:
+        extra["history"] = [[g.max_fitness, g.mean_fitness] for g in view.history]
+    return CameraRecord(camera=view.camera, role="planned", step=view.step,
+                        fitness=view.fitness, extra=extra)
+
+
+def plan_camera_file(plan: Plan, intrinsics: Intrinsics,
+                     placed: Sequence[CameraRecord] | None = None,
+                     origin: GeoOrigin | None = None) -> CameraFile:
+    """The camera file of a plan.
+
+    Parameters
+    ----------
+    placed : the records of the cameras that were placed before planning, kept as they were
+        (roles, steps, extra keys); default: the plan's initial cameras with role ``initial``
+    """
+    if placed is None:
+        placed = [CameraRecord(camera=camera, role="initial") for camera in plan.initial]
+    return CameraFile(intrinsics=intrinsics,
+                      cameras=(*placed, *(planned_record(view) for view in plan.views)),
+                      origin=origin)
+
+
+def write_ranking_csv(path: str | Path, plan: Plan, photo_names: Sequence[str]) -> None:
+    """``rank,photo,fitness,n_seen,n_newly_seen`` for the views brute force picked, best first."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(["rank", "photo", "fitness", "n_seen", "n_newly_seen"])
+    for view in plan.views:
+        name = (photo_names[view.candidate_index] if view.candidate_index is not None
+                else view.camera.name)
+        writer.writerow([view.step, name, repr(view.fitness), view.n_seen, view.n_newly_seen])
+    write_text_atomic(path, buffer.getvalue())
