@@ -22,7 +22,7 @@ from nbvplan.fitness import CoverageState
 from nbvplan.planner import default_bounds
 from nbvplan.sim import (BENCHMARK_CONFIG, ForestConfig, default_intrinsics, generate_forest,
                          initial_nadir_cameras)
-from nbvplan.visibility import VertexVisibility
+from nbvplan.visibility import VertexVisibility, single_threaded_blas
 
 
 def median_time(function, repeats: int) -> float:
@@ -56,8 +56,11 @@ def main() -> None:
     cameras = [Camera(g[:3], g[3], g[4], intrinsics) for g in genes]
     vis = VertexVisibility(scene, n_threads=1)
 
-    # Per-camera cost, and the bare Embree call on the same rays.
+    # Per-camera cost, and the bare Embree call on the same rays; BLAS pinned to one thread as
+    # the planner's batches do.
     total_s, embree_s, rays = [], [], []
+    blas = single_threaded_blas()
+    blas.__enter__()
     for camera in cameras:
         total_s.append(median_time(lambda camera=camera: vis.visible(camera), args.repeats))
         candidates = vis.in_frustum(camera)
@@ -70,6 +73,7 @@ def main() -> None:
                                                                       query="OCCLUDED"),
             args.repeats))
         rays.append(len(candidates))
+    blas.__exit__(None, None, None)
     per_camera_ms = 1e3 * statistics.median(total_s)
     outside = 1.0 - sum(embree_s) / sum(total_s)
     print(f"per camera evaluation: {per_camera_ms:.2f} ms (median of {len(cameras)} cameras), "
@@ -81,8 +85,11 @@ def main() -> None:
     # Batch thread scaling.
     one = VertexVisibility(scene, n_threads=1)
     two = VertexVisibility(scene, n_threads=2)
-    t1 = median_time(lambda: one.visible_batch(cameras), args.repeats)
-    t2 = median_time(lambda: two.visible_batch(cameras), args.repeats)
+    # Alternate the two so that a noisy neighbour hits both alike.
+    pairs = [(median_time(lambda: one.visible_batch(cameras), 1),
+              median_time(lambda: two.visible_batch(cameras), 1)) for _ in range(args.repeats)]
+    t1 = statistics.median(p[0] for p in pairs)
+    t2 = statistics.median(p[1] for p in pairs)
     print(f"50-camera batch: 1 thread {t1 * 1e3:.0f} ms, 2 threads {t2 * 1e3:.0f} ms, "
           f"speed-up {t1 / t2:.2f}x (target >= 1.8x)")
 

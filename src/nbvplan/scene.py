@@ -172,14 +172,32 @@ class Scene:
         (M,) bool, True where something blocks the segment.
         """
         targets = np.asarray(targets_w, dtype=np.float64)
-        origins = np.broadcast_to(np.asarray(origins_w, dtype=np.float64), targets.shape)
-        if len(targets) == 0:
+        origins = np.asarray(origins_w, dtype=np.float64)
+        return self.engine_segments_occluded(self.to_engine_frame(origins),
+                                             (targets - origins).astype(np.float32), epsilon)
+
+    def to_engine_frame(self, points_w: np.ndarray) -> np.ndarray:
+        """(..., 3) mesh-frame points -> float32 points in the ray engine's shifted frame."""
+        return (np.asarray(points_w, dtype=np.float64) - self.engine_origin_m).astype(np.float32)
+
+    def engine_segments_occluded(self, origins_e: np.ndarray, offsets: np.ndarray,
+                                 epsilon: float = DEFAULT_SEGMENT_EPSILON) -> np.ndarray:
+        """:meth:`segments_occluded` with the origins already in the engine frame.
+
+        Parameters
+        ----------
+        origins_e : (M, 3) or (3,) float32, from :meth:`to_engine_frame`
+        offsets : (M, 3) float32, target minus origin in metres (frame-independent); the
+            segment is ``origin + t * offset`` for t in [0, 1 - epsilon]
+
+        The hot path computes the offsets in float64 and rounds them once.
+        """
+        if len(offsets) == 0:
             return np.zeros(0, dtype=bool)
-        start = (origins - self.engine_origin_m).astype(np.float32)
-        # Unnormalised direction: t runs from 0 at the origin to 1 at the target.
-        direction = (targets - origins).astype(np.float32)
-        tfar = np.full(len(targets), 1.0 - epsilon, dtype=np.float32)
-        hit = self._engine.run(start, direction, dists=tfar, query="OCCLUDED")
+        origins = np.broadcast_to(origins_e, offsets.shape)
+        tfar = np.full(len(offsets), 1.0 - epsilon, dtype=np.float32)
+        hit = self._engine.run(origins, np.ascontiguousarray(offsets, dtype=np.float32),
+                               dists=tfar, query="OCCLUDED")
         return np.asarray(hit) != -1
 
     def cast_rays(self, origins_w: np.ndarray, directions_w: np.ndarray

@@ -68,11 +68,31 @@ class VertexVisibility:
         """(K, 3) float64, metres, mesh frame: the vertices under test."""
         self.epsilon = epsilon
         self.n_threads = default_thread_count() if n_threads is None else max(1, int(n_threads))
-        self._cells = _CellIndex(self.points_w)
+        cells = _CellIndex(self.points_w)
+        self._cells = cells
+        # The vertices in cell order, so a frustum's surviving cells are runs of rows.
+        self._sorted_points_w = np.ascontiguousarray(self.points_w[cells.order])
 
     @property
     def n_points(self) -> int:
         return len(self.vertex_ids)
+
+    def _frustum_rows(self, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
+        """Rows (of the cell-ordered arrays) of the vertices inside the camera's image, and
+        their offsets from the camera centre, (M, 3) float64 metres.
+
+        Cells wholly inside the frustum are taken whole, cells wholly outside skipped; only the
+        vertices of cells that straddle a plane are tested one by one.
+        """
+        normals = _frustum_normals(camera)
+        inside_rows, boundary_rows = self._cells.classify(camera.center_w, normals)
+        offsets = self._sorted_points_w[boundary_rows] - camera.center_w
+        side = offsets @ normals.T  # (M, 5)
+        inside = ((side[:, 0] > MIN_DEPTH_M) & (side[:, 1] >= 0.0) & (side[:, 2] >= 0.0)
+                  & (side[:, 3] > 0.0) & (side[:, 4] > 0.0))
+        rows = np.concatenate([inside_rows, boundary_rows[inside]])
+        return rows, np.concatenate([self._sorted_points_w[inside_rows] - camera.center_w,
+                                     offsets[inside]])
 
     def in_frustum(self, camera: Camera) -> np.ndarray:
         """(M,) int64 sorted indices (into the subset) of the vertices inside the camera's image.
@@ -81,22 +101,18 @@ class VertexVisibility:
         survivors get the same test as :func:`nbvplan.camera.image_mask`, written without a
         division: 0 <= f x + cx z < W z and 0 <= f y + cy z < H z, with z > MIN_DEPTH_M.
         """
-        normals = _frustum_normals(camera)
-        order = self._cells.candidates(camera.center_w, normals)
-        offsets = self.points_w[order] - camera.center_w
-        inside = offsets @ normals[0] > MIN_DEPTH_M
-        for normal in normals[1:3]:
-            inside &= offsets @ normal >= 0.0
-        for normal in normals[3:]:
-            inside &= offsets @ normal > 0.0
-        return np.sort(order[inside])
+        return np.sort(self._cells.order[self._frustum_rows(camera)[0]])
 
     def visible(self, camera: Camera) -> np.ndarray:
         """(V,) int64 sorted indices (into the subset) of the vertices the camera sees."""
-        candidates = self.in_frustum(camera)
-        occluded = self.scene.segments_occluded(camera.center_w, self.points_w[candidates],
-                                                self.epsilon)
-        return candidates[~occluded]
+        rows, offsets = self._frustum_rows(camera)
+        if len(rows) == 0:
+            return rows
+        origin = self.scene.to_engine_frame(camera.center_w)
+        # The segment's direction is its float64 offset, rounded once to the engine's float32.
+        occluded = self.scene.engine_segments_occluded(origin, offsets.astype(np.float32),
+                                                       self.epsilon)
+        return np.sort(self._cells.order[rows[~occluded]])
 
     def visible_batch(self, cameras: Sequence[Camera]) -> list[np.ndarray]:
         """:meth:`visible` for each camera, threads over cameras; same order as ``cameras``."""
@@ -145,16 +161,17 @@ def _frustum_normals(camera: Camera) -> np.ndarray:
 
 
 class _CellIndex:
-    """Vertices bucketed into cubic cells, so a frustum cull can reject whole cells at once.
+    """Vertices bucketed into cubic cells, so a frustum cull can treat whole cells at once.
 
-    ``order`` lists the vertex indices cell by cell; cell c owns ``order[start[c]:stop[c]]``.
+    ``order`` lists the vertex indices cell by cell; cell c owns rows ``start[c]:stop[c]`` of
+    it. Each cell is bounded by a sphere (``centres``, ``radii``) around its vertices.
     """
 
     def __init__(self, points_w: np.ndarray, cell_m: float = CELL_SIZE_M):
         if len(points_w) == 0:
             self.order = np.zeros(0, dtype=np.int64)
             self.start = self.stop = np.zeros(0, dtype=np.int64)
-            self.corners = np.zeros((0, 8, 3))
+            self.centres, self.radii = np.zeros((0, 3)), np.zeros(0)
             return
         keys = np.floor((points_w - points_w.min(axis=0)) / cell_m).astype(np.int64)
         _, cell_of_point = np.unique(keys, axis=0, return_inverse=True)
@@ -167,25 +184,34 @@ class _CellIndex:
         upper = np.full((len(counts), 3), -np.inf)
         np.minimum.at(lower, cell_of_point, points_w)
         np.maximum.at(upper, cell_of_point, points_w)
-        pick = np.array([[i >> 0 & 1, i >> 1 & 1, i >> 2 & 1] for i in range(8)], dtype=bool)
-        self.corners = np.where(pick[None], upper[:, None, :], lower[:, None, :])
+        self.centres = (lower + upper) / 2.0
+        # Half the box diagonal, padded so that rounding never puts a vertex outside.
+        self.radii = np.linalg.norm(upper - lower, axis=1) / 2.0 * (1 + 1e-9) + 1e-9
 
-    def candidates(self, centre_w: np.ndarray, normals: np.ndarray) -> np.ndarray:
-        """Vertex indices of the cells not wholly outside one of the frustum's planes."""
-        if len(self.order) == 0:
-            return self.order
-        # (C, 8, 5): signed distance-like values of every cell corner to every plane.
-        side = (self.corners - centre_w) @ normals.T
-        outside = np.any(np.all(side < 0.0, axis=1), axis=1)
-        keep = np.flatnonzero(~outside)
-        if len(keep) == len(self.start):
-            return self.order
-        if len(keep) == 0:
+    def classify(self, centre_w: np.ndarray, normals: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """Rows of the cells wholly inside the frustum, and rows of the cells that straddle it.
+
+        ``normals`` are the (5, 3) inward plane normals of :func:`_frustum_normals`; the
+        near plane (row 0) sits ``MIN_DEPTH_M`` in front of the centre.
+        """
+        if len(self.start) == 0:
+            return self.order[:0], self.order[:0]
+        lengths = np.linalg.norm(normals, axis=1)
+        distance = (self.centres - centre_w) @ (normals / lengths[:, None]).T  # (C, 5)
+        distance[:, 0] -= MIN_DEPTH_M
+        margin = distance / self.radii[:, None]
+        outside = np.any(margin < -1.0, axis=1)
+        inside = np.all(margin > 1.0, axis=1)
+        return (self._rows(np.flatnonzero(inside)),
+                self._rows(np.flatnonzero(~inside & ~outside)))
+
+    def _rows(self, cells: np.ndarray) -> np.ndarray:
+        """Concatenated ``start[c]:stop[c]`` of the given cells, as one cumulative sum."""
+        if len(cells) == 0:
             return self.order[:0]
-        lengths = self.stop[keep] - self.start[keep]
-        # Concatenated aranges of the kept cells' slices of ``order``.
+        lengths = self.stop[cells] - self.start[cells]
         steps = np.ones(int(lengths.sum()), dtype=np.int64)
-        heads = np.cumsum(lengths)[:-1]
-        steps[0] = self.start[keep[0]]
-        steps[heads] = self.start[keep[1:]] - self.stop[keep[:-1]] + 1
-        return self.order[np.cumsum(steps)]
+        steps[0] = self.start[cells[0]]
+        steps[np.cumsum(lengths)[:-1]] = self.start[cells[1:]] - self.stop[cells[:-1]] + 1
+        return np.cumsum(steps)
