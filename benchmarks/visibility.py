@@ -20,8 +20,13 @@ import numpy as np
 from nbvplan.camera import Camera
 from nbvplan.fitness import CoverageState
 from nbvplan.planner import default_bounds
-from nbvplan.sim import (BENCHMARK_CONFIG, ForestConfig, default_intrinsics, generate_forest,
-                         initial_nadir_cameras)
+from nbvplan.sim import (
+    BENCHMARK_CONFIG,
+    ForestConfig,
+    default_intrinsics,
+    generate_forest,
+    initial_nadir_cameras,
+)
 from nbvplan.visibility import VertexVisibility, single_threaded_blas
 
 

@@ -104,3 +104,23 @@ def test_bad_parameters():
         GeometryPrior(eps=-1)
     with pytest.raises(InputError, match="fitness"):
         CoverageState(np.zeros((1, 3))).fitness("nope", Camera((0, 0, 1), -90, 0, K), [0])
+
+
+@pytest.mark.parametrize("kind", ["visibility", "geometry"])
+def test_sky_kernel_equals_the_numpy_estimate(toy_scene, kind):
+    from nbvplan.visibility import VertexVisibility
+
+    rng = np.random.default_rng(5)
+    vis = VertexVisibility(toy_scene)
+    sky = vis.sky_table(grid=16)
+    k = Intrinsics.from_hfov(160, 120, 70.0)
+    state = CoverageState(vis.points_w)
+    for _ in range(3):
+        cam = Camera(rng.uniform([0, 0, 10], [20, 20, 25]), -90, 0, k)
+        state.add_view(cam, vis.visible(cam))
+    for _ in range(8):
+        cam = Camera(rng.uniform([0, 0, 10], [20, 20, 25]), rng.uniform(-90, -30),
+                     rng.uniform(0, 360), k)
+        visible, weights = vis.estimated_visible(cam, sky)
+        expected = state.fitness(kind, cam, visible, weights)
+        assert state.sky_fitness(kind, cam, vis, sky) == pytest.approx(expected, rel=1e-9)

@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pytest
 from conftest import grid_plane, toy_forest
@@ -7,6 +9,7 @@ from nbvplan.errors import InputError
 from nbvplan.optimize import EvolutionConfig
 from nbvplan.planner import (
     PlannerConfig,
+    _GreedyState,
     coverage_shares,
     default_bounds,
     plan_views,
@@ -36,7 +39,8 @@ def test_plan_is_deterministic_and_thread_independent(toy_scene, intrinsics, nad
 def test_planned_views_are_in_bounds_and_consistent(toy_scene, intrinsics, nadir_grid, fitness):
     bounds = default_bounds(toy_scene, pitch_range_deg=(-80, -30))
     plan = plan_views(toy_scene, nadir_grid, intrinsics, 3, bounds, np.random.default_rng(0),
-                      PlannerConfig(fitness=fitness, evolution=FAST))
+                      PlannerConfig(fitness=fitness, evolution=FAST, exact=True))
+    assert plan.search == "exact"
     assert [v.step for v in plan.views] == [1, 2, 3]
     assert [v.camera.name for v in plan.views] == ["nbv_01", "nbv_02", "nbv_03"]
     vis = VertexVisibility(toy_scene)
@@ -116,3 +120,26 @@ def test_plans_at_utm_offsets_match_plans_near_the_origin(intrinsics):
         np.testing.assert_allclose(np.add(va.camera.position_m, offset), vb.camera.position_m,
                                    atol=1e-3)
         assert va.n_seen == vb.n_seen
+
+
+@pytest.mark.parametrize("fitness", ["visibility", "geometry"])
+def test_sky_table_search_reports_exact_fitness(toy_scene, intrinsics, nadir_grid, fitness):
+    bounds = default_bounds(toy_scene)
+    config = PlannerConfig(fitness=fitness, evolution=FAST)
+    plan = plan_views(toy_scene, nadir_grid, intrinsics, 2, bounds, np.random.default_rng(0),
+                      config)
+    assert plan.search == "sky-table"
+    # Each view's fitness is its exact fitness given the views before it.
+    exact_state = _GreedyState(toy_scene, nadir_grid, dataclasses.replace(config, exact=True),
+                               "all")
+    for view in plan.views:
+        seen = exact_state.visibility.visible(view.camera)
+        assert view.fitness == pytest.approx(exact_state.fitness(view.camera, seen), rel=1e-9)
+        exact_state.place(view.step, view.camera, seen, view.fitness)
+
+
+def test_pose_box_reaching_into_the_mesh_falls_back_to_exact(toy_scene, intrinsics, nadir_grid):
+    bounds = default_bounds(toy_scene, z_range_m=(3.0, 12.0))  # trees reach 4 m
+    plan = plan_views(toy_scene, nadir_grid, intrinsics, 1, bounds, np.random.default_rng(0),
+                      PlannerConfig(evolution=FAST))
+    assert plan.search == "exact"

@@ -5,7 +5,7 @@ from reference import brute_force_visible
 
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.scene import Scene
-from nbvplan.visibility import VertexVisibility
+from nbvplan.visibility import SkyTable, VertexVisibility
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -106,3 +106,54 @@ def test_cell_culled_frustum_equals_the_camera_in_image_test(toy_scene, intrinsi
         np.testing.assert_array_equal(vis.in_frustum(cam), expected)
         sizes.append(len(expected))
     assert min(sizes) == 0 and max(sizes) > 100  # both empty and busy views were exercised
+
+
+def test_sky_table_rows_are_rays_to_the_bin_centres(toy_scene):
+    vis = VertexVisibility(toy_scene)
+    sky = vis.sky_table(grid=8)
+    rng = np.random.default_rng(3)
+    ids = rng.choice(toy_scene.n_vertices, 60, replace=False)
+    directions = SkyTable.bin_directions(8)
+    assert np.all(directions[..., 2] >= 0)
+    np.testing.assert_allclose(np.linalg.norm(directions, axis=-1), 1.0)
+    for vertex in ids:
+        i, j = rng.integers(0, 8, size=2)
+        # A camera far along the bin's direction, above everything: its segment to the vertex
+        # is blocked exactly when the table says the sky ray is.
+        far = toy_scene.vertices_m[vertex] + 200.0 * directions[i, j]
+        blocked = toy_scene.segments_occluded(far, toy_scene.vertices_m[vertex][None])[0]
+        assert sky.clear[vertex, i, j] == (not blocked)
+        # At a bin centre the bilinear lookup returns the bin itself.
+        value = sky.clear_fraction(np.array([vertex]), directions[i, j][None])
+        assert value[0] == pytest.approx(float(sky.clear[vertex, i, j]))
+
+
+def test_sky_estimate_agrees_with_exact_visibility(toy_scene, intrinsics):
+    rng = np.random.default_rng(4)
+    vis = VertexVisibility(toy_scene)
+    sky = vis.sky_table()
+    agreement = []
+    for _ in range(10):
+        cam = Camera(rng.uniform([0, 0, 10], [20, 20, 25]), rng.uniform(-90, -30),
+                     rng.uniform(0, 360), intrinsics)
+        exact = np.zeros(vis.n_points)
+        exact[vis.visible(cam)] = 1.0
+        estimate = np.zeros(vis.n_points)
+        ids, weights = vis.estimated_visible(cam, sky)
+        estimate[ids] = weights
+        assert np.all((weights > 0) & (weights <= 1))
+        in_view = vis.in_frustum(cam)
+        agreement.append(1 - np.abs(exact - estimate)[in_view].mean())
+    assert np.median(agreement) > 0.95
+    # Built once per scene: a second visibility object on the same scene reuses it.
+    assert VertexVisibility(toy_scene).sky_table() is sky
+
+
+def test_sky_table_is_cast_only_for_requested_vertices(toy_scene):
+    from nbvplan.scene import Scene
+
+    scene = Scene.from_arrays(toy_scene.vertices_m, toy_scene.faces)
+    table = VertexVisibility(scene, np.arange(10)).sky_table(grid=4)
+    assert table.done.sum() == 10
+    VertexVisibility(scene, np.arange(5, 20)).sky_table(grid=4)
+    assert table.done.sum() == 20

@@ -132,6 +132,10 @@ def placed_records(camera_file):
     return [r for r in camera_file.cameras if r.role in ("initial", "planned")]
 
 
+EXACT_OPTION = typer.Option(
+    False, "--exact", help="Score every candidate with exact ray queries (the reference path; "
+    "slower). By default candidates above the mesh are scored from a per-scene sky table and "
+    "the best few re-scored exactly.")
 CAMERA_MODEL_OPTION = typer.Option(
     None, "--camera-model", help="WIDTH_PX,HEIGHT_PX,HFOV_DEG of the camera, needed when "
     "--cameras is a pose CSV (name,x,y,z,pitch_deg,yaw_deg).")
@@ -160,6 +164,7 @@ def plan(
     roi: Roi = typer.Option(Roi.all, "--roi", help="Vertices the fitness counts: all, or "
                             "ground (where people lie)."),
     threads: int = typer.Option(None, "--threads", help="Threads (default: all cores)."),
+    exact: bool = EXACT_OPTION,
     seed: int = typer.Option(0, "--seed", help="Random seed; the same seed gives the same plan."),
 ) -> None:
     """Plan next best views with the evolutionary search.
@@ -184,7 +189,7 @@ def plan(
     out_dir = ensure_writable_dir(out)
     placed = placed_records(camera_file)
     bounds = default_bounds(scene, area_m, z_m, pitch)
-    config = PlannerConfig(fitness=fitness.value, n_threads=threads,
+    config = PlannerConfig(fitness=fitness.value, n_threads=threads, exact=exact,
                            evolution=EvolutionConfig(population=population,
                                                      generations=generations))
     first_step = 1 + max((r.step or 0 for r in placed if r.role == "planned"), default=0)
@@ -208,7 +213,8 @@ def plan(
 
     write_plan_outputs(out_dir, result, camera_file, placed)
     out_console.print(summary_table(result, f"{views} views, {fitness.value} fitness"))
-    out_console.print(f"ROI vertices: {result.n_roi_vertices}; seen by the initial cameras: "
+    out_console.print(f"search: {result.search}; ROI vertices: {result.n_roi_vertices}; "
+                      f"seen by the initial cameras: "
                       f"{result.initial_seen}; after planning: "
                       f"{result.initial_seen + sum(v.n_newly_seen for v in result.views)}")
     out_console.print(f"wrote {out_dir / 'plan.json'} and {out_dir / 'convergence.png'}")
@@ -312,6 +318,244 @@ def coverage(
     table.add_row(*(f"{100 * v:.1f} %" for v in shares.values()))
     out_console.print(table)
     out_console.print(f"wrote {out}")
+
+
+def parse_methods(text: str) -> tuple[str, ...]:
+    from nbvplan.sim.study import ALL_METHODS
+
+    methods = tuple(m.strip() for m in text.split(",") if m.strip())
+    unknown = [m for m in methods if m not in ALL_METHODS]
+    if not methods or unknown:
+        raise InputError("--fitness", "", f"unknown method {', '.join(unknown) or '(none)'}; "
+                         f"choose from {', '.join(ALL_METHODS)}")
+    return methods
+
+
+@app.command()
+@handles_input_errors
+def forest(
+    out: Path = typer.Option(..., "--out", help="Output folder (created if needed)."),
+    seed: int = typer.Option(0, "--seed", help="Forest seed; the same seed, the same forest."),
+    targets: int = typer.Option(100, "--targets", help="Hidden people under the crowns."),
+    trees_per_ha: float = typer.Option(None, "--trees-per-ha", help="Tree density "
+                                       "(default: the calibrated forest's)."),
+    relief: float = typer.Option(0.0, "--relief", help="Terrain relief amplitude in metres."),
+    altitude: float = typer.Option(None, "--altitude", help="Altitude of the 6 x 6 nadir grid "
+                                   "above ground, metres."),
+) -> None:
+    """Generate a random forest with hidden targets and its 36 initial nadir cameras.
+
+    Writes scene.ply (no targets), targets.ply, targets.json, cameras.json, top.png and
+    oblique.png. Example: nbvplan forest --seed 1 --out forest1/
+    """
+    import dataclasses
+
+    from nbvplan.camera import Camera
+    from nbvplan.io.atomic import ensure_writable_dir
+    from nbvplan.io.cameras import CameraFile, CameraRecord, write_camera_file
+    from nbvplan.io.forest_files import write_forest, write_png
+    from nbvplan.sim.forest import (
+        DEFAULT_NADIR_ALTITUDE_M,
+        ForestConfig,
+        default_intrinsics,
+        generate_forest,
+        initial_nadir_cameras,
+    )
+    from nbvplan.sim.render import render
+
+    check_seed(seed)
+    changes = {"n_targets": targets, "terrain_relief_m": relief}
+    if trees_per_ha is not None:
+        changes["trees_per_hectare"] = trees_per_ha
+    config = _with_option_names(lambda: dataclasses.replace(ForestConfig(), **changes))
+    altitude = DEFAULT_NADIR_ALTITUDE_M if altitude is None else altitude
+    out_dir = ensure_writable_dir(out)
+    generated = _with_option_names(lambda: generate_forest(config, np.random.default_rng(seed)))
+    intrinsics = default_intrinsics()
+    initial = _with_option_names(lambda: initial_nadir_cameras(generated, intrinsics, altitude))
+    written = write_forest(out_dir, generated, seed)
+    write_camera_file(out_dir / "cameras.json", CameraFile(
+        intrinsics=intrinsics, cameras=tuple(CameraRecord(c, "initial") for c in initial)))
+    x0, y0, x1, y1 = generated.area_m
+    centre = ((x0 + x1) / 2, (y0 + y1) / 2)
+    top_height = float(generated.scene.bounds_m[1, 2])
+    views = {"top.png": Camera((centre[0], centre[1], top_height + 1.2 * (x1 - x0)), -90, 0,
+                               intrinsics.scaled(1.5)),
+             "oblique.png": Camera((centre[0], y0 - 0.8 * (y1 - y0), top_height + 0.6 * (x1 - x0)),
+                                   -35, 0, intrinsics.scaled(1.5))}
+    scene = generated.scene_with_targets()
+    for name, camera in views.items():
+        write_png(out_dir / name, render(scene, camera, generated.face_target_ids()).rgb)
+    out_console.print(f"forest: {generated.scene.n_faces} faces, {len(generated.trees)} trees, "
+                      f"{len(generated.targets)} targets; wrote "
+                      f"{', '.join(p.name for p in written)}, cameras.json, top.png, oblique.png "
+                      f"in {out_dir}")
+
+
+def check_seed(seed: int) -> None:
+    if seed < 0:
+        raise InputError("--seed", "", f"must be >= 0, got {seed}")
+
+
+def _with_option_names(build):
+    """Run ``build``; report a config field error against the command-line option."""
+    option_of = {"n_targets": "--targets", "terrain_relief_m": "--relief",
+                 "trees_per_hectare": "--trees-per-ha", "altitude_m": "--altitude"}
+    try:
+        return build()
+    except InputError as error:
+        if error.source:
+            raise
+        raise InputError(option_of.get(error.field, error.field), "", error.message) from None
+
+
+@app.command("render")
+@handles_input_errors
+def render_views(
+    mesh: Path = typer.Argument(..., help=MESH_HELP),
+    cameras: Path = typer.Option(..., "--cameras", help=CAMERAS_HELP),
+    out: Path = typer.Option(..., "--out", help="Output folder for one PNG per camera."),
+    names: str = typer.Option(None, "--names", help="Comma-separated camera names "
+                              "(default: the planned cameras, else all)."),
+    targets: Path = typer.Option(None, "--targets", help="Targets mesh (targets.ply) to show."),
+    scale: float = typer.Option(1.0, "--scale", help="Resolution relative to the camera's."),
+    camera_model: str = CAMERA_MODEL_OPTION,
+) -> None:
+    """Render chosen cameras of a plan as shaded PNGs (ground brown, foliage green, targets red).
+
+    Example: nbvplan render forest/scene.ply --cameras plan/plan.json --targets forest/targets.ply
+    --out renders/
+    """
+    from nbvplan.camera import Camera
+    from nbvplan.io.atomic import ensure_writable_dir
+    from nbvplan.io.cameras import read_camera_file
+    from nbvplan.io.forest_files import load_scene_with_targets, write_png
+    from nbvplan.sim.render import render
+
+    if not (math.isfinite(scale) and 0 < scale <= 8):
+        raise InputError("--scale", "", f"must be in (0, 8], got {scale}")
+    camera_file = read_camera_file(cameras, intrinsics=parse_camera_model(camera_model))
+    records = list(camera_file.cameras)
+    if names:
+        wanted = [n.strip() for n in names.split(",") if n.strip()]
+        by_name = {r.camera.name: r for r in records}
+        missing = [n for n in wanted if n not in by_name]
+        if missing:
+            raise InputError(str(cameras), "--names", f"no camera named {', '.join(missing)}")
+        records = [by_name[n] for n in wanted]
+    elif any(r.role == "planned" for r in records):
+        records = [r for r in records if r.role == "planned"]
+    scene = load_scene_with_targets(mesh, targets)
+    out_dir = ensure_writable_dir(out)
+    with progress_bars() as progress:
+        task = progress.add_task("renders", total=len(records), info="")
+        for record in records:
+            original = record.camera
+            camera = Camera(original.position_m, original.pitch_deg, original.yaw_deg,
+                            original.intrinsics.scaled(scale), original.name)
+            write_png(out_dir / f"{_file_stem(camera.name)}.png", render(scene, camera).rgb)
+            progress.update(task, advance=1, info=camera.name)
+    out_console.print(f"wrote {len(records)} renders to {out_dir}")
+
+
+def _file_stem(name: str) -> str:
+    """A camera name as a safe file name."""
+    stem = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name).strip(".")
+    return stem or "camera"
+
+
+@app.command()
+@handles_input_errors
+def simulate(
+    out: Path = typer.Option(..., "--out", help="Output folder (created if needed)."),
+    runs: int = typer.Option(18, "--runs", help="Independent random forests."),
+    views: int = typer.Option(20, "--views", help="Views added per method and forest."),
+    fitness: str = typer.Option("visibility,geometry,ground-visibility,random,nadir,oblique-grid",
+                                "--fitness", help="Comma-separated methods: visibility, "
+                                "geometry, ground-visibility (J_v on the ground only) and the "
+                                "baselines random, nadir, oblique-grid."),
+    population: int = typer.Option(50, "--population", help="EA population size."),
+    generations: int = typer.Option(20, "--generations", help="EA generations."),
+    jobs: int = typer.Option(None, "--jobs", help="Parallel runs (default: all cores)."),
+    scheduler: str = typer.Option(None, "--scheduler", help="Dask scheduler address, e.g. "
+                                  "tcp://host:8786 (needs nbvplan[cluster])."),
+    exact: bool = EXACT_OPTION,
+    seed: int = typer.Option(0, "--seed", help="Study seed (forests and searches)."),
+) -> None:
+    """Run the paper's simulated study: planned views against baselines on random forests.
+
+    Writes results.json, summary.md and the figures. Example:
+    nbvplan simulate --runs 18 --views 20 --fitness visibility,geometry --out study/
+    """
+    config = _study_config(runs, views, fitness, population, generations, seed, exact)
+    if jobs is not None:
+        check_positive(jobs, "--jobs")
+    out_dir = _ensure_out(out)
+    command = "nbvplan simulate " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else None
+    _run_and_write_study(out_dir, config, jobs, scheduler, command)
+
+
+def _study_config(runs, views, fitness, population, generations, seed, exact):
+    from nbvplan.optimize import EvolutionConfig
+    from nbvplan.sim.study import StudyConfig
+
+    check_positive(runs, "--runs")
+    check_positive(views, "--views")
+    check_positive(population, "--population", 2)
+    check_positive(generations, "--generations", 0)
+    check_seed(seed)
+    return StudyConfig(runs=runs, views=views, methods=parse_methods(fitness), seed=seed,
+                       exact=exact,
+                       evolution=EvolutionConfig(population=population,
+                                                 generations=generations))
+
+
+def _ensure_out(out: Path) -> Path:
+    from nbvplan.io.atomic import ensure_writable_dir
+
+    return ensure_writable_dir(out)
+
+
+def _run_and_write_study(out_dir: Path, config, jobs, scheduler, command) -> None:
+    import time
+
+    from nbvplan.io.atomic import write_text_atomic
+    from nbvplan.io.study_file import summary_markdown, write_results_json
+    from nbvplan.report.study import write_study_figures
+    from nbvplan.sim.study import make_forest, run_study
+
+    start = time.perf_counter()
+    with progress_bars() as progress:
+        task = progress.add_task("runs", total=config.runs, info="")
+        results = run_study(config, jobs=jobs, scheduler=scheduler,
+                            on_run=lambda r: progress.update(
+                                task, advance=1, info=f"run {r.run}: {r.seconds:.0f} s"))
+    wall_s = time.perf_counter() - start
+    write_results_json(out_dir / "results.json", config, results, wall_s)
+    summary = summary_markdown(config, results, wall_s, command)
+    write_text_atomic(out_dir / "summary.md", summary)
+    figures = write_study_figures(out_dir, config, results, make_forest(config, results[0].run))
+    out_console.print(summary)
+    out_console.print(f"wrote results.json, summary.md and {len(figures)} figures in {out_dir}")
+
+
+@app.command()
+@handles_input_errors
+def demo(
+    out: Path = typer.Option(Path("demo-out"), "--out", help="Output folder."),
+    views: int = typer.Option(20, "--views", help="Views planned per fitness."),
+    exact: bool = EXACT_OPTION,
+    seed: int = typer.Option(0, "--seed", help="Seed of the forest and the searches."),
+) -> None:
+    """One simulated forest, both fitness functions and the baselines: figures and summary.
+
+    Takes a few minutes on 2 cores. Example: nbvplan demo --out demo-out/
+    """
+    config = _study_config(1, views, "visibility,geometry,random,nadir,oblique-grid", 50, 20,
+                           seed, exact)
+    out_dir = _ensure_out(out)
+    _run_and_write_study(out_dir, config, None, None, f"nbvplan demo --views {views} "
+                         f"--seed {seed}" + (" --exact" if exact else ""))
 
 
 def main() -> None:

@@ -141,23 +141,66 @@ class CoverageState:
         self.total_log_det += float((new_log_det - self.log_det[visible]).sum())
         self.log_det[visible] = new_log_det
 
-    def visibility_fitness(self, visible: np.ndarray) -> float:
-        """J_v of a candidate that sees ``visible``."""
-        return float(self.alpha[visible].sum())
+    def visibility_fitness(self, visible: np.ndarray, weights: np.ndarray | None = None
+                           ) -> float:
+        """J_v of a candidate that sees ``visible``.
 
-    def geometry_fitness(self, camera: Camera, visible: np.ndarray) -> float:
-        """J_d of placing ``camera`` (which sees ``visible``) on top of the placed views."""
+        ``weights`` ((V,) in [0, 1]) are visibility probabilities where visibility is only
+        estimated (the sky table); None means every listed vertex is seen.
+        """
+        if weights is None:
+            return float(self.alpha[visible].sum())
+        return float(self.alpha[visible] @ weights)
+
+    def geometry_fitness(self, camera: Camera, visible: np.ndarray,
+                         weights: np.ndarray | None = None) -> float:
+        """J_d of placing ``camera`` (which sees ``visible``) on top of the placed views.
+
+        With ``weights``, each vertex's gain in log det counts with its visibility probability.
+        """
         if len(visible) == 0:
             return self.total_log_det
         gained = log_det_packed(self.information[visible]
                                 + information_terms(camera, self.points_w[visible]),
-                                self.prior.eps)
-        return self.total_log_det + float((gained - self.log_det[visible]).sum())
+                                self.prior.eps) - self.log_det[visible]
+        if weights is None:
+            return self.total_log_det + float(gained.sum())
+        return self.total_log_det + float(gained @ weights)
 
-    def fitness(self, kind: str, camera: Camera, visible: np.ndarray) -> float:
+    def sky_fitness(self, kind: str, camera: Camera, visibility, sky) -> float:
+        """J_v or J_d of a candidate with visibility estimated from the sky table.
+
+        Parameters
+        ----------
+        visibility : the :class:`~nbvplan.visibility.VertexVisibility` whose subset this
+            state covers (same vertices, same order)
+        sky : its :class:`~nbvplan.visibility.SkyTable`, cast for these vertices
+
+        One compiled pass (:func:`nbvplan.kernels.sky_fitness`) does the frustum test, the
+        bilinear lookup and the weighted sum; it equals :meth:`fitness` with the weights of
+        :meth:`VertexVisibility.estimated_visible`.
+        """
+        from nbvplan.kernels import GEOMETRY, VISIBILITY
+        from nbvplan.kernels import sky_fitness as kernel
+        from nbvplan.visibility import MIN_DEPTH_M
+
+        if kind not in FITNESS_KINDS:
+            raise InputError("", "fitness", f"must be one of {', '.join(FITNESS_KINDS)}, "
+                             f"got {kind!r}")
+        rows, normals = visibility.cull(camera)
+        total, _ = kernel(rows, visibility.sorted_points_w, visibility.sorted_subset_index,
+                          visibility.sorted_vertex_ids, camera.center_w, normals, MIN_DEPTH_M,
+                          sky.clear.reshape(-1), sky.grid,
+                          VISIBILITY if kind == "visibility" else GEOMETRY, self.alpha,
+                          self.information, self.log_det, camera.rotation_cam_from_world,
+                          camera.intrinsics.focal_px, self.prior.eps)
+        return total if kind == "visibility" else self.total_log_det + total
+
+    def fitness(self, kind: str, camera: Camera, visible: np.ndarray,
+                weights: np.ndarray | None = None) -> float:
         """J_v (``kind="visibility"``) or J_d (``kind="geometry"``) of a candidate."""
         if kind == "visibility":
-            return self.visibility_fitness(visible)
+            return self.visibility_fitness(visible, weights)
         if kind == "geometry":
-            return self.geometry_fitness(camera, visible)
+            return self.geometry_fitness(camera, visible, weights)
         raise InputError("", "fitness", f"must be one of {', '.join(FITNESS_KINDS)}, got {kind!r}")

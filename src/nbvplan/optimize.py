@@ -141,6 +141,8 @@ class SearchResult:
     history: tuple[GenerationStats, ...]
     """One entry per generation, the initial random one first."""
     n_evaluations: int
+    finalists: tuple[tuple[tuple[float, ...], float], ...] = ()
+    """The best distinct (genes, fitness) ever evaluated, best first (``keep`` of them)."""
 
 
 _DEAP_TYPES: tuple | None = None
@@ -162,13 +164,15 @@ def _deap_types():
 
 def evolve(objective: BatchObjective, bounds: SearchBounds, config: EvolutionConfig,
            rng: np.random.Generator,
-           on_generation: Callable[[GenerationStats], None] | None = None) -> SearchResult:
+           on_generation: Callable[[GenerationStats], None] | None = None,
+           keep: int = 1) -> SearchResult:
     """Maximise ``objective`` over the pose box with the paper's evolutionary algorithm.
 
     Each generation's new individuals are scored in one ``objective`` call (which may spread
     them over threads). Tournament selection, two-point crossover and Gaussian mutation are
     DEAP's operators; DEAP draws from the stdlib ``random``, which is seeded from ``rng`` here so
-    that one seed gives one result.
+    that one seed gives one result. ``keep`` > 1 also returns that many of the best distinct
+    individuals, for a caller that re-scores them with a more exact objective.
     """
     from deap import algorithms, base, tools
 
@@ -185,6 +189,7 @@ def evolve(objective: BatchObjective, bounds: SearchBounds, config: EvolutionCon
     best_fitness = -math.inf
     evaluations = 0
     history: list[GenerationStats] = []
+    evaluated: dict[tuple[float, ...], float] = {}
 
     def score(individuals: list) -> None:
         nonlocal best_genes, best_fitness, evaluations
@@ -198,6 +203,8 @@ def evolve(objective: BatchObjective, bounds: SearchBounds, config: EvolutionCon
         for ind, repaired, value in zip(individuals, genes, values, strict=True):
             ind[:] = repaired.tolist()
             ind.fitness.values = (float(value),)
+            if keep > 1:
+                evaluated[tuple(ind)] = float(value)
         top = int(np.argmax(values))
         if values[top] > best_fitness:
             best_fitness, best_genes = float(values[top]), genes[top].copy()
@@ -221,5 +228,8 @@ def evolve(objective: BatchObjective, bounds: SearchBounds, config: EvolutionCon
         record(generation, population)
 
     assert best_genes is not None  # the initial population is never empty
+    finalists = sorted(evaluated.items(), key=lambda item: -item[1])[:keep] if keep > 1 else [
+        (tuple(float(g) for g in best_genes), best_fitness)]
     return SearchResult(genes=tuple(float(g) for g in best_genes), fitness=best_fitness,
-                        history=tuple(history), n_evaluations=evaluations)
+                        history=tuple(history), n_evaluations=evaluations,
+                        finalists=tuple(finalists))

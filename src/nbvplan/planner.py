@@ -17,7 +17,7 @@ from nbvplan.errors import InputError
 from nbvplan.fitness import FITNESS_KINDS, CoverageState, GeometryPrior, VisibilityWeights
 from nbvplan.optimize import EvolutionConfig, GenerationStats, SearchBounds, evolve
 from nbvplan.scene import DEFAULT_SEGMENT_EPSILON, FaceLabel, Scene
-from nbvplan.visibility import VertexVisibility, single_threaded_blas
+from nbvplan.visibility import DEFAULT_SKY_GRID, SkyTable, VertexVisibility, single_threaded_blas
 
 ROI_KINDS = ("all", "ground")
 
@@ -47,6 +47,14 @@ class PlannerConfig:
     """Relative shortening of camera-to-vertex segments."""
     n_threads: int | None = None
     """Threads over the candidates of a batch; None = every core."""
+    exact: bool = False
+    """Score every candidate of the search with exact ray queries (the reference path). When
+    False and the whole pose box lies above the mesh, the search scores candidates with the
+    scene's sky table instead and re-scores its finalists exactly; otherwise it is exact."""
+    sky_grid: int = DEFAULT_SKY_GRID
+    """Direction bins per side of the sky table (G x G rays per vertex, once per scene)."""
+    finalists: int = 8
+    """How many of the search's best distinct candidates are re-scored exactly."""
 
     def __post_init__(self) -> None:
         if self.fitness not in FITNESS_KINDS:
@@ -54,6 +62,9 @@ class PlannerConfig:
                              f"must be one of {', '.join(FITNESS_KINDS)}, got {self.fitness!r}")
         if not (0.0 < self.segment_epsilon < 0.1):
             raise InputError("", "segment_epsilon", "must be in (0, 0.1)")
+        if isinstance(self.finalists, bool) or not isinstance(self.finalists, int) \
+                or self.finalists < 1:
+            raise InputError("", "finalists", f"must be an integer >= 1, got {self.finalists!r}")
 
 
 @dataclass(frozen=True)
@@ -90,6 +101,9 @@ class Plan:
     """Of those, how many the initial cameras see."""
     bounds: SearchBounds | None = None
     """The pose box of the evolutionary search (None for brute force)."""
+    search: str = "exact"
+    """``exact`` (every candidate ray-cast) or ``sky-table`` (candidates scored by lookup,
+    finalists re-scored exactly)."""
 
     @property
     def cameras(self) -> list[Camera]:
@@ -175,10 +189,13 @@ class _GreedyState:
         self.views.append(view)
         return view
 
-    def plan(self, bounds: SearchBounds | None) -> Plan:
+    def estimated_fitness(self, camera: Camera, sky: SkyTable) -> float:
+        return self.coverage.sky_fitness(self.config.fitness, camera, self.visibility, sky)
+
+    def plan(self, bounds: SearchBounds | None, search: str = "exact") -> Plan:
         return Plan(initial=self.initial, views=tuple(self.views), fitness=self.config.fitness,
                     n_roi_vertices=self.visibility.n_points, initial_seen=self.initial_seen,
-                    bounds=bounds)
+                    bounds=bounds, search=search)
 
 
 def _check_views(n_views: int) -> None:
@@ -210,9 +227,23 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
     _check_views(n_views)
     config = config or PlannerConfig()
     state = _GreedyState(scene, initial, config, roi)
+    # The sky table answers only for cameras above every face (see SkyTable).
+    use_sky = not config.exact and bounds.z_m[0] > scene.bounds_m[1, 2]
+    sky = state.visibility.sky_table(config.sky_grid) if use_sky else None
+    if sky is not None:
+        from nbvplan.kernels import warm_up
 
-    def objective(genes: np.ndarray) -> np.ndarray:
-        return state.score_poses([Camera(g[:3], g[3], g[4], intrinsics) for g in genes])
+        warm_up()  # compile before the threads start
+
+    def cameras_of(genes: np.ndarray) -> list[Camera]:
+        return [Camera(g[:3], g[3], g[4], intrinsics) for g in genes]
+
+    def exact_objective(genes: np.ndarray) -> np.ndarray:
+        return state.score_poses(cameras_of(genes))
+
+    def sky_objective(genes: np.ndarray) -> np.ndarray:
+        return np.array(state.visibility.map_cameras(
+            cameras_of(genes), lambda camera: state.estimated_fitness(camera, sky)))
 
     for step in range(first_step, first_step + n_views):
         def report(stats: GenerationStats, step=step) -> None:
@@ -220,15 +251,24 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
                 on_generation(step, stats)
 
         with single_threaded_blas():
-            result = evolve(objective, bounds, config.evolution, rng, report)
-        x, y, z, pitch, yaw = result.genes
+            if sky is None:
+                result = evolve(exact_objective, bounds, config.evolution, rng, report)
+                genes, fitness = result.genes, result.fitness
+            else:
+                result = evolve(sky_objective, bounds, config.evolution, rng, report,
+                                keep=config.finalists)
+                finalists = np.array([g for g, _ in result.finalists])
+                exact = exact_objective(finalists)
+                best = int(np.argmax(exact))
+                genes, fitness = tuple(finalists[best]), float(exact[best])
+        x, y, z, pitch, yaw = genes
         camera = Camera((x, y, z), pitch, yaw, intrinsics, name=f"nbv_{step:02d}")
         seen = state.visibility.visible(camera)
-        view = state.place(step, camera, seen, result.fitness, history=result.history,
+        view = state.place(step, camera, seen, fitness, history=result.history,
                            n_evaluations=result.n_evaluations)
         if on_view is not None:
             on_view(view)
-    return state.plan(bounds)
+    return state.plan(bounds, "exact" if sky is None else "sky-table")
 
 
 def select_views(scene: Scene, initial: Sequence[Camera], candidates: Sequence[Camera],

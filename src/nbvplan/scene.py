@@ -48,6 +48,9 @@ class Scene:
     """How many degenerate faces (repeated indices or zero area) were removed on load."""
     engine_origin_m: np.ndarray = field(init=False, repr=False)
     _engine: object = field(init=False, repr=False)
+    cache: dict = field(init=False, repr=False, default_factory=dict)
+    """Derived per-scene data built once on demand (e.g. the sky table of
+    :mod:`nbvplan.visibility`), keyed by its builder."""
 
     def __post_init__(self) -> None:
         lower, upper = self.vertices_m.min(axis=0), self.vertices_m.max(axis=0)

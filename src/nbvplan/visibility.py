@@ -8,6 +8,7 @@ vertex's own faces do not count, crosses no face of the mesh.
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import TypeVar
@@ -16,6 +17,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from nbvplan.camera import Camera
+from nbvplan.errors import InputError
 from nbvplan.scene import DEFAULT_SEGMENT_EPSILON, Scene
 
 T = TypeVar("T")
@@ -26,6 +28,14 @@ MIN_DEPTH_M = 1e-3
 
 CELL_SIZE_M = 2.0
 """Edge of the cubic cells that the frustum cull rejects wholesale."""
+
+DEFAULT_SKY_GRID = 32
+"""Sky table resolution: G x G octahedral direction bins over the upper hemisphere (about
+4.5 degrees across a bin at G = 32)."""
+
+SKY_RAY_START_M = 3e-3
+"""Sky rays start this far from their vertex, clear of the vertex's own faces (the exact
+segments end about as far short of theirs: 1e-4 of a 30 m segment)."""
 
 
 def single_threaded_blas():
@@ -72,6 +82,7 @@ class VertexVisibility:
         self._cells = cells
         # The vertices in cell order, so a frustum's surviving cells are runs of rows.
         self._sorted_points_w = np.ascontiguousarray(self.points_w[cells.order])
+        self._sorted_vertex_ids = self.vertex_ids[cells.order]
 
     @property
     def n_points(self) -> int:
@@ -94,6 +105,32 @@ class VertexVisibility:
         return rows, np.concatenate([self._sorted_points_w[inside_rows] - camera.center_w,
                                      offsets[inside]])
 
+    def cull(self, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
+        """Rows that may be in view (cells not wholly outside the frustum) and the frustum's
+        (5, 3) inward normals, for kernels that finish the per-vertex test themselves.
+
+        Rows index :attr:`sorted_points_w`, :attr:`sorted_subset_index` and
+        :attr:`sorted_vertex_ids`.
+        """
+        normals = _frustum_normals(camera)
+        inside_rows, boundary_rows = self._cells.classify(camera.center_w, normals)
+        return np.concatenate([inside_rows, boundary_rows]), normals
+
+    @property
+    def sorted_points_w(self) -> np.ndarray:
+        """(K, 3) float64: the vertices under test in cell order."""
+        return self._sorted_points_w
+
+    @property
+    def sorted_subset_index(self) -> np.ndarray:
+        """(K,) int64: cell-ordered row -> index into the subset."""
+        return self._cells.order
+
+    @property
+    def sorted_vertex_ids(self) -> np.ndarray:
+        """(K,) int64: cell-ordered row -> mesh vertex id."""
+        return self._sorted_vertex_ids
+
     def in_frustum(self, camera: Camera) -> np.ndarray:
         """(M,) int64 sorted indices (into the subset) of the vertices inside the camera's image.
 
@@ -114,9 +151,22 @@ class VertexVisibility:
                                                        self.epsilon)
         return np.sort(self._cells.order[rows[~occluded]])
 
+    def estimated_visible(self, camera: Camera, sky: SkyTable) -> tuple[np.ndarray, np.ndarray]:
+        """Visibility from the sky table instead of ray queries (cameras above all geometry).
+
+        Returns
+        -------
+        indices : (V,) int64 subset indices of the vertices with a non-zero estimate
+        weights : (V,) float64 in (0, 1]: the estimated probability that each is visible
+        """
+        rows, offsets = self._frustum_rows(camera)
+        weights = sky.clear_fraction(self._sorted_vertex_ids[rows], -offsets)
+        keep = weights > 0.0
+        return self._cells.order[rows[keep]], weights[keep]
+
     def visible_batch(self, cameras: Sequence[Camera]) -> list[np.ndarray]:
         """:meth:`visible` for each camera, threads over cameras; same order as ``cameras``."""
-        return self.map_visible(cameras, lambda camera, visible: visible)
+        return self.map_cameras(cameras, self.visible)
 
     def map_visible(self, cameras: Sequence[Camera],
                     function: Callable[[Camera, np.ndarray], T]) -> list[T]:
@@ -125,16 +175,26 @@ class VertexVisibility:
         Scoring inside the worker threads parallelises the fitness as well as the ray queries;
         ``function`` must only read shared state.
         """
+        return self.map_cameras(cameras, lambda camera: function(camera, self.visible(camera)))
+
+    def map_cameras(self, cameras: Sequence[Camera], work: Callable[[Camera], T]) -> list[T]:
+        """``work(camera)`` for each camera on this object's threads, BLAS on one thread."""
         cameras = list(cameras)
-
-        def work(camera: Camera) -> T:
-            return function(camera, self.visible(camera))
-
         with single_threaded_blas():
             if self.n_threads == 1 or len(cameras) < 2:
                 return [work(camera) for camera in cameras]
             with ThreadPoolExecutor(max_workers=min(self.n_threads, len(cameras))) as pool:
                 return list(pool.map(work, cameras))
+
+    def sky_table(self, grid: int = DEFAULT_SKY_GRID) -> SkyTable:
+        """The scene's sky table with rows for at least these vertices (built on demand, kept
+        on the scene so that later plans on the same scene reuse it)."""
+        key = ("sky_table", grid)
+        table = self.scene.cache.get(key)
+        if table is None:
+            table = self.scene.cache[key] = SkyTable(self.scene, grid)
+        table.ensure(self.vertex_ids, self.n_threads)
+        return table
 
     def view_counts(self, cameras: Sequence[Camera]) -> np.ndarray:
         """(K,) int64: how many of ``cameras`` see each vertex of the subset."""
@@ -215,3 +275,88 @@ class _CellIndex:
         steps[0] = self.start[cells[0]]
         steps[np.cumsum(lengths)[:-1]] = self.start[cells[1:]] - self.stop[cells[:-1]] + 1
         return np.cumsum(steps)
+
+
+class SkyTable:
+    """Whether the ray from each vertex towards each direction bin of the sky is clear.
+
+    For a camera above every face of the mesh, the segment from a vertex up to the camera is
+    clear exactly when the whole ray from the vertex in that direction is: beyond the camera
+    there is nothing left to hit. So one table per scene, G x G rays per vertex, answers every
+    such camera by a lookup. Directions map to the square by the octahedral map of the upper
+    hemisphere; a lookup interpolates bilinearly between the 4 nearest bin centres, so it
+    returns the estimated probability that the vertex is visible, not a yes/no.
+
+    Rows are mesh vertex ids; they are cast on demand by :meth:`ensure`.
+    """
+
+    def __init__(self, scene: Scene, grid: int = DEFAULT_SKY_GRID):
+        if isinstance(grid, bool) or not isinstance(grid, int) or not 2 <= grid <= 256:
+            raise InputError("", "sky_grid", f"must be an integer in 2..256, got {grid!r}")
+        self.scene = scene
+        self.grid = grid
+        self.clear = np.zeros((scene.n_vertices, grid, grid), dtype=bool)
+        """(N, G, G) bool: True where the ray from vertex n to bin (i, j)'s centre is clear."""
+        self.done = np.zeros(scene.n_vertices, dtype=bool)
+        """(N,) bool: rows already cast."""
+        self._lock = threading.Lock()
+
+    @staticmethod
+    def bin_directions(grid: int) -> np.ndarray:
+        """(G, G, 3) unit directions of the bin centres (upper hemisphere, z >= 0)."""
+        centres = (np.arange(grid) + 0.5) / grid
+        u, v = np.meshgrid(centres, centres, indexing="ij")
+        px, py = u + v - 1.0, u - v
+        pz = 1.0 - np.abs(px) - np.abs(py)
+        d = np.stack([px, py, pz], axis=-1)
+        return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+    def ensure(self, vertex_ids: np.ndarray, n_threads: int | None = None,
+               chunk: int = 2048) -> None:
+        """Cast the G x G rays of every listed vertex not cast yet (threads over chunks)."""
+        with self._lock:
+            todo = np.unique(np.asarray(vertex_ids, dtype=np.int64))
+            todo = todo[~self.done[todo]]
+            if len(todo) == 0:
+                return
+            directions = self.bin_directions(self.grid).reshape(-1, 3)
+            points = self.scene.vertices_m
+            flat = self.clear.reshape(len(self.clear), -1)
+
+            def work(start: int) -> None:
+                ids = todo[start:start + chunk]
+                origins = points[ids][:, None, :] + SKY_RAY_START_M * directions[None]
+                faces, _ = self.scene.cast_rays(origins.reshape(-1, 3),
+                                                np.tile(directions, (len(ids), 1)))
+                flat[ids] = (faces < 0).reshape(len(ids), -1)
+
+            threads = default_thread_count() if n_threads is None else max(1, n_threads)
+            with single_threaded_blas(), ThreadPoolExecutor(max_workers=threads) as pool:
+                list(pool.map(work, range(0, len(todo), chunk)))
+            self.done[todo] = True
+
+    def clear_fraction(self, rows: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """Bilinear estimate in [0, 1] that each row's vertex sees along its direction.
+
+        Parameters
+        ----------
+        rows : (M,) vertex ids (rows of the table, already cast)
+        directions : (M, 3) vectors from the vertex towards the camera, z > 0 (any length)
+        """
+        if len(rows) == 0:
+            return np.zeros(0)
+        g = self.grid
+        l1 = np.abs(directions).sum(axis=1)
+        px, py = directions[:, 0] / l1, directions[:, 1] / l1
+        # Continuous bin coordinates; bin centres sit at integers + 0.5.
+        x = np.clip((px + py + 1.0) * (0.5 * g) - 0.5, 0.0, g - 1.0)
+        y = np.clip((px - py + 1.0) * (0.5 * g) - 0.5, 0.0, g - 1.0)
+        i0 = np.minimum(x.astype(np.int64), g - 2)
+        j0 = np.minimum(y.astype(np.int64), g - 2)
+        fx, fy = x - i0, y - j0
+        # Flat indices into the (N * G * G) table: one take per corner, no 3-D fancy indexing.
+        flat = self.clear.reshape(-1)
+        base = rows * (g * g) + i0 * g + j0
+        low = flat.take(base) * (1 - fy) + flat.take(base + 1) * fy
+        high = flat.take(base + g) * (1 - fy) + flat.take(base + g + 1) * fy
+        return low * (1 - fx) + high * fx

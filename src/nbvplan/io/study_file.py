@@ -1,0 +1,90 @@
+"""A study's results as ``results.json`` (every number) and ``summary.md`` (the table)."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import asdict
+from pathlib import Path
+
+from nbvplan.camera import Camera
+from nbvplan.io.atomic import write_text_atomic
+from nbvplan.sim.study import RunResult, StudyConfig, summarize
+
+SUMMARY_VIEWS = (0, 5, 10, 20)
+
+
+def summary_views(n_views: int) -> list[int]:
+    """The view counts a summary reports: 0, 5, 10, 20 where they exist, and the last."""
+    return sorted({v for v in SUMMARY_VIEWS if v <= n_views} | {n_views})
+
+
+def _camera_json(camera: Camera) -> dict:
+    return {"name": camera.name, "position_m": list(camera.position_m),
+            "pitch_deg": camera.pitch_deg, "yaw_deg": camera.yaw_deg}
+
+
+def study_json(config: StudyConfig, results: Sequence[RunResult], wall_s: float | None = None
+               ) -> dict:
+    """Everything a study measured, as plain JSON types."""
+    return {
+        "config": {"runs": config.runs, "views": config.views, "methods": list(config.methods),
+                   "seed": config.seed, "nadir_altitude_m": config.nadir_altitude_m,
+                   "pitch_range_deg": list(config.pitch_range_deg),
+                   "resolution_scale": config.resolution_scale, "exact": config.exact,
+                   "forest": asdict(config.forest), "evolution": asdict(config.evolution)},
+        "wall_s": wall_s,
+        "runs": [{
+            "run": r.run, "n_faces": r.n_faces, "n_targets": r.n_targets, "seconds": r.seconds,
+            "initial_cameras": [_camera_json(c) for c in r.initial],
+            "initial_pixels": [list(row) for row in r.initial_pixels],
+            "methods": {name: {
+                "targets_seen": list(m.targets_seen), "target_pixels": list(m.target_pixels),
+                "fitness": list(m.fitness), "seconds": m.seconds,
+                "histories": [[list(g) for g in h] for h in m.histories],
+                "cameras": [_camera_json(c) for c in m.cameras],
+                "pixels_per_camera": [list(row) for row in m.pixels_per_camera],
+            } for name, m in r.methods.items()},
+        } for r in results],
+        "summary": {method: {str(v): {"mean": mean, "min": lo, "max": hi}
+                             for v, (mean, lo, hi) in table.items()}
+                    for method, table in summarize(results, summary_views(config.views)
+                                                   ).items()},
+    }
+
+
+def write_results_json(path: str | Path, config: StudyConfig, results: Sequence[RunResult],
+                       wall_s: float | None = None) -> None:
+    write_text_atomic(path, json.dumps(study_json(config, results, wall_s), indent=1))
+
+
+def summary_markdown(config: StudyConfig, results: Sequence[RunResult],
+                     wall_s: float | None = None, command: str | None = None) -> str:
+    """The table of mean/min/max targets seen after 0, 5, 10 and 20 views per method."""
+    n_targets = results[0].n_targets if results else 0
+    views = summary_views(config.views)
+    lines = [f"# Study: {len(results)} runs, {config.views} views per method, "
+             f"{n_targets} targets per forest", ""]
+    if command:
+        lines += [f"Command: `{command}`", ""]
+    if wall_s is not None:
+        lines += [f"Wall time: {wall_s:.0f} s", ""]
+    lines += ["Targets seen by at least one camera (mean [min, max] over runs) after the "
+              "initial 36 nadir views plus N added views:", ""]
+    lines.append("| method | " + " | ".join(f"N = {v}" for v in views) + " |")
+    lines.append("|---|" + "---|" * len(views))
+    for method, table in summarize(results, views).items():
+        cells = [f"{table[v][0]:.1f} [{table[v][1]}, {table[v][2]}]" for v in views]
+        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    lines += ["", "Target pixels summed over all cameras and targets after "
+              f"{config.views} added views (mean over runs):", ""]
+    lines += ["| method | pixels |", "|---|---|"]
+    for method in (results[0].methods if results else {}):
+        mean_pixels = sum(r.methods[method].target_pixels[-1] for r in results) / len(results)
+        lines.append(f"| {method} | {mean_pixels:.0f} |")
+    lines += ["", "Planning time per method and run (mean seconds):", "",
+              "| method | seconds |", "|---|---|"]
+    for method in (results[0].methods if results else {}):
+        seconds = sum(r.methods[method].seconds for r in results) / len(results)
+        lines.append(f"| {method} | {seconds:.1f} |")
+    return "\n".join(lines) + "\n"

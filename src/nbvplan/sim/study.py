@@ -1,0 +1,282 @@
+"""The paper's simulated evaluation, with the baselines a team would otherwise fly.
+
+One run: a new random forest and its 36 nadir cameras; then, for each method, 20 more views
+(planned by J_v, by J_d, by J_v on the ground only, or a baseline); after every added view,
+the targets seen by at least one camera and the target pixels summed over cameras and targets.
+The planner sees the forest without its targets. Runs are independent and seeded from one
+``np.random.SeedSequence``, so a run's result does not depend on how runs are spread over
+processes or machines.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from nbvplan.camera import Camera
+from nbvplan.errors import InputError
+from nbvplan.optimize import EvolutionConfig
+from nbvplan.planner import PlannerConfig, default_bounds, plan_views
+from nbvplan.sim.baselines import oblique_grid_views, random_nadir_views, random_views
+from nbvplan.sim.forest import (
+    DEFAULT_NADIR_ALTITUDE_M,
+    Forest,
+    ForestConfig,
+    default_intrinsics,
+    generate_forest,
+    initial_nadir_cameras,
+)
+from nbvplan.sim.render import detect_targets
+
+PLANNED_METHODS = {"visibility": ("visibility", "all"), "geometry": ("geometry", "all"),
+                   "ground-visibility": ("visibility", "ground")}
+"""Planned methods: name -> (fitness, region of interest)."""
+BASELINES = ("random", "nadir", "oblique-grid")
+ALL_METHODS = (*PLANNED_METHODS, *BASELINES)
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    """What one study runs; defaults are the paper's simulation setup."""
+
+    runs: int = 18
+    """Independent forests."""
+    views: int = 20
+    """Views added per method and run."""
+    methods: tuple[str, ...] = ALL_METHODS
+    """Which of :data:`ALL_METHODS` to run."""
+    forest: ForestConfig = field(default_factory=ForestConfig)
+    """The random forest of each run (its seed comes from the study's)."""
+    evolution: EvolutionConfig = field(default_factory=EvolutionConfig)
+    """Search settings of the planned methods."""
+    exact: bool = False
+    """Plan with the exact search (every candidate ray-cast) instead of the sky table."""
+    nadir_altitude_m: float = DEFAULT_NADIR_ALTITUDE_M
+    """Altitude of the initial grid and of the nadir and oblique baselines, above ground."""
+    pitch_range_deg: tuple[float, float] = (-90.0, -20.0)
+    """Gimbal pitch range of the planned and random views."""
+    resolution_scale: float = 1.0
+    """Render resolution for detection, relative to the default 640 x 480."""
+    seed: int = 0
+    """Seeds every forest and every search of the study."""
+
+    def __post_init__(self) -> None:
+        for name in ("runs", "views"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise InputError("", name, f"must be an integer >= 1, got {value!r}")
+        if not self.methods:
+            raise InputError("", "methods", "choose at least one method")
+        unknown = [m for m in self.methods if m not in ALL_METHODS]
+        if unknown:
+            raise InputError("", "methods", f"unknown {', '.join(unknown)}; choose from "
+                             f"{', '.join(ALL_METHODS)}")
+        if len(set(self.methods)) != len(self.methods):
+            raise InputError("", "methods", "a method is listed twice")
+        if not (self.resolution_scale > 0):
+            raise InputError("", "resolution_scale", "must be > 0")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise InputError("", "seed", f"must be an integer >= 0, got {self.seed!r}")
+
+
+@dataclass(frozen=True)
+class MethodResult:
+    """One method's views in one run and what they revealed."""
+
+    method: str
+    cameras: tuple[Camera, ...]
+    """The added views, in order."""
+    targets_seen: tuple[int, ...]
+    """Targets seen by at least one camera after 0, 1, ..., V added views."""
+    target_pixels: tuple[int, ...]
+    """Target pixels summed over all cameras and targets after 0, 1, ..., V added views."""
+    fitness: tuple[float, ...] = ()
+    """Per planned view its fitness (empty for baselines)."""
+    histories: tuple[tuple[tuple[float, float], ...], ...] = ()
+    """Per planned view the (max, mean) fitness of each generation (empty for baselines)."""
+    seconds: float = 0.0
+    """Wall time to place this method's views."""
+    pixels_per_camera: tuple[tuple[int, ...], ...] = ()
+    """(V, n_targets) target pixels of each added view."""
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """One forest and every method's views in it."""
+
+    run: int
+    initial: tuple[Camera, ...]
+    initial_pixels: tuple[tuple[int, ...], ...]
+    """(36, n_targets) target pixels of each initial camera."""
+    methods: dict[str, MethodResult]
+    n_faces: int
+    n_targets: int
+    seconds: float
+
+
+def run_seeds(config: StudyConfig) -> list[np.random.SeedSequence]:
+    """One independent seed sequence per run, all from ``config.seed``."""
+    return np.random.SeedSequence(config.seed).spawn(config.runs)
+
+
+def make_forest(config: StudyConfig, run: int) -> Forest:
+    """The forest of run ``run`` (the same one :func:`run_once` uses)."""
+    forest_seed = run_seeds(config)[run].spawn(1 + len(ALL_METHODS))[0]
+    return generate_forest(config.forest, np.random.default_rng(forest_seed))
+
+
+def run_once(config: StudyConfig, run: int, n_threads: int | None = 1,
+             on_view: Callable[[str, int], None] | None = None) -> RunResult:
+    """Run ``run`` of the study: a forest, its nadir grid, every method's views, detection.
+
+    Parameters
+    ----------
+    n_threads : threads for the planner's candidate batches (1 when runs go in parallel)
+    on_view : progress callback ``(method, step)`` after each placed view
+    """
+    if not 0 <= run < config.runs:
+        raise InputError("", "run", f"must be in 0..{config.runs - 1}, got {run}")
+    start = time.perf_counter()
+    seeds = run_seeds(config)[run].spawn(1 + len(ALL_METHODS))
+    forest = generate_forest(config.forest, np.random.default_rng(seeds[0]))
+    method_rng = {m: np.random.default_rng(s) for m, s in zip(ALL_METHODS, seeds[1:],
+                                                               strict=True)}
+    intrinsics = default_intrinsics()
+    initial = initial_nadir_cameras(forest, intrinsics, config.nadir_altitude_m)
+    bounds = default_bounds(forest.scene, area_m=forest.area_m,
+                            pitch_range_deg=config.pitch_range_deg)
+    initial_pixels = detect_targets(forest, initial, config.resolution_scale)
+    results: dict[str, MethodResult] = {}
+    for method in config.methods:
+        method_start = time.perf_counter()
+        rng = method_rng[method]
+        fitness: tuple[float, ...] = ()
+        histories: tuple = ()
+        if method in PLANNED_METHODS:
+            kind, roi = PLANNED_METHODS[method]
+            plan = plan_views(forest.scene, initial, intrinsics, config.views, bounds, rng,
+                              PlannerConfig(fitness=kind, evolution=config.evolution,
+                                            n_threads=n_threads, exact=config.exact),
+                              roi=roi,
+                              on_view=None if on_view is None else
+                              (lambda view, method=method: on_view(method, view.step)))
+            cameras = [view.camera for view in plan.views]
+            fitness = tuple(view.fitness for view in plan.views)
+            histories = tuple(tuple((g.max_fitness, g.mean_fitness) for g in view.history)
+                              for view in plan.views)
+        else:
+            if method == "random":
+                cameras = random_views(bounds, config.views, intrinsics, rng)
+            elif method == "nadir":
+                cameras = random_nadir_views(forest, config.views, intrinsics,
+                                             config.nadir_altitude_m, rng)
+            else:
+                cameras = oblique_grid_views(forest, config.views, intrinsics,
+                                             config.nadir_altitude_m)
+            if on_view is not None:
+                on_view(method, config.views)
+        seconds = time.perf_counter() - method_start
+        added_pixels = detect_targets(forest, cameras, config.resolution_scale)
+        seen, pixels = cumulative_detection(initial_pixels, added_pixels)
+        results[method] = MethodResult(
+            method=method, cameras=tuple(cameras), targets_seen=seen, target_pixels=pixels,
+            fitness=fitness, histories=histories, seconds=seconds,
+            pixels_per_camera=tuple(tuple(int(p) for p in row) for row in added_pixels))
+    return RunResult(run=run, initial=tuple(initial),
+                     initial_pixels=tuple(tuple(int(p) for p in row) for row in initial_pixels),
+                     methods=results, n_faces=forest.scene.n_faces,
+                     n_targets=len(forest.targets), seconds=time.perf_counter() - start)
+
+
+def cumulative_detection(initial_pixels: np.ndarray, added_pixels: np.ndarray
+                         ) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """Targets seen and target pixels after 0..V added views.
+
+    Parameters
+    ----------
+    initial_pixels : (K, T) target pixels of the initial cameras
+    added_pixels : (V, T) target pixels of the added views, in order
+    """
+    initial_pixels = np.asarray(initial_pixels).reshape(-1, np.shape(added_pixels)[1])
+    added_pixels = np.asarray(added_pixels)
+    seen = initial_pixels.sum(axis=0) > 0
+    total = int(initial_pixels.sum())
+    seen_counts, pixel_counts = [int(seen.sum())], [total]
+    for row in added_pixels:
+        seen |= row > 0
+        total += int(row.sum())
+        seen_counts.append(int(seen.sum()))
+        pixel_counts.append(total)
+    return tuple(seen_counts), tuple(pixel_counts)
+
+
+def run_study(config: StudyConfig, jobs: int | None = None, scheduler: str | None = None,
+              runs: Sequence[int] | None = None,
+              on_run: Callable[[RunResult], None] | None = None) -> list[RunResult]:
+    """Every run of the study (or the listed ``runs``), in parallel, results ordered by run.
+
+    Parameters
+    ----------
+    jobs : local worker processes (joblib); None = every core, 1 = in this process
+    scheduler : address of a Dask distributed scheduler (``tcp://host:8786``); needs the
+        ``nbvplan[cluster]`` extra; runs then go to the cluster's workers instead
+    on_run : called in this process as each run finishes (for progress and checkpoints)
+    """
+    from joblib import Parallel, delayed, parallel_backend
+
+    from nbvplan.visibility import default_thread_count
+
+    todo = list(range(config.runs)) if runs is None else list(runs)
+    if not todo:
+        return []
+    if scheduler is not None:
+        try:
+            from dask.distributed import Client
+        except ImportError:
+            raise InputError("--scheduler", "", "needs the cluster extra: "
+                             "pip install 'nbvplan[cluster]'") from None
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise InputError("--scheduler", "", f"cannot reach {scheduler} ({exc})") from None
+        with client, parallel_backend("dask"):
+            return _collect(Parallel(return_as="generator_unordered")(
+                delayed(run_once)(config, run, 1) for run in todo), on_run)
+    workers = default_thread_count() if jobs is None else max(1, int(jobs))
+    if workers == 1 or len(todo) == 1:
+        threads = default_thread_count() if jobs is None else 1
+        results = []
+        for run in todo:
+            result = run_once(config, run, threads)
+            if on_run is not None:
+                on_run(result)
+            results.append(result)
+        return results
+    parallel = Parallel(n_jobs=min(workers, len(todo)), return_as="generator_unordered")
+    return _collect(parallel(delayed(run_once)(config, run, 1) for run in todo), on_run)
+
+
+def _collect(results, on_run) -> list[RunResult]:
+    collected = []
+    for result in results:
+        if on_run is not None:
+            on_run(result)
+        collected.append(result)
+    return sorted(collected, key=lambda r: r.run)
+
+
+def summarize(results: Sequence[RunResult], checkpoints: Sequence[int] = (0, 5, 10, 20)
+              ) -> dict[str, dict[int, tuple[float, int, int]]]:
+    """Per method and view count: (mean, min, max) targets seen over the runs."""
+    summary: dict[str, dict[int, tuple[float, int, int]]] = {}
+    if not results:
+        return summary
+    for method in results[0].methods:
+        table = np.array([r.methods[method].targets_seen for r in results])
+        summary[method] = {v: (float(table[:, v].mean()), int(table[:, v].min()),
+                               int(table[:, v].max()))
+                           for v in checkpoints if v < table.shape[1]}
+    return summary

@@ -1,0 +1,120 @@
+"""The study runner and its baselines, on small forests."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from nbvplan.errors import InputError
+from nbvplan.optimize import EvolutionConfig
+from nbvplan.planner import default_bounds
+from nbvplan.sim.baselines import oblique_grid_views, random_nadir_views, random_views
+from nbvplan.sim.forest import ForestConfig, default_intrinsics, generate_forest
+from nbvplan.sim.study import (
+    ALL_METHODS,
+    StudyConfig,
+    cumulative_detection,
+    make_forest,
+    run_once,
+    run_study,
+    summarize,
+)
+
+SMALL_FOREST = ForestConfig(area_size_m=(12.0, 12.0), n_targets=8, ground_spacing_m=1.0)
+TINY = StudyConfig(runs=2, views=2, forest=SMALL_FOREST,
+                   evolution=EvolutionConfig(population=6, generations=1))
+
+
+def test_cumulative_detection_by_hand():
+    initial = np.array([[0, 3, 0, 0], [0, 1, 0, 0]])
+    added = np.array([[5, 0, 0, 0], [0, 0, 0, 2], [1, 0, 0, 0]])
+    seen, pixels = cumulative_detection(initial, added)
+    assert seen == (1, 2, 3, 3)
+    assert pixels == (4, 9, 11, 12)
+
+
+@pytest.fixture(scope="module")
+def small_forest():
+    return generate_forest(SMALL_FOREST, np.random.default_rng(3))
+
+
+def test_oblique_grid_aims_at_a_grid_over_the_area(small_forest):
+    k = default_intrinsics()
+    cams = oblique_grid_views(small_forest, 20, k, altitude_m=20.0, pitch_deg=-50.0)
+    assert len(cams) == 20 and len({c.name for c in cams}) == 20
+    assert {c.yaw_deg for c in cams} == {0.0, 90.0, 180.0, 270.0}
+    x0, y0, x1, y1 = small_forest.area_m
+    for c in cams:
+        assert c.pitch_deg == -50.0
+        # The optical axis reaches the ground (flat here: z = 0) inside the area.
+        t = -c.position_m[2] / c.forward_w[2]
+        hit = np.add(c.position_m, t * c.forward_w)
+        assert x0 < hit[0] < x1 and y0 < hit[1] < y1
+        assert c.position_m[2] == pytest.approx(20.0)
+    assert len(oblique_grid_views(small_forest, 7, k, 20.0)) == 7
+
+
+def test_random_baselines_stay_in_their_bounds(small_forest):
+    k = default_intrinsics()
+    rng = np.random.default_rng(0)
+    nadir = random_nadir_views(small_forest, 10, k, 25.0, rng)
+    assert all(c.pitch_deg == -90 and c.position_m[2] == pytest.approx(25.0) for c in nadir)
+    bounds = default_bounds(small_forest.scene)
+    for c in random_views(bounds, 10, k, rng):
+        assert bounds.z_m[0] <= c.position_m[2] <= bounds.z_m[1]
+        assert bounds.pitch_deg[0] <= c.pitch_deg <= bounds.pitch_deg[1]
+
+
+def test_run_once_is_deterministic_and_complete():
+    a = run_once(TINY, 1)
+    b = run_once(TINY, 1)
+    assert set(a.methods) == set(ALL_METHODS)
+    for method, result in a.methods.items():
+        assert result.cameras == b.methods[method].cameras
+        assert result.targets_seen == b.methods[method].targets_seen
+        assert len(result.targets_seen) == TINY.views + 1
+        assert np.all(np.diff(result.targets_seen) >= 0)
+        assert result.targets_seen[-1] <= a.n_targets
+    planned = a.methods["visibility"]
+    assert len(planned.fitness) == 2 and len(planned.histories[0]) == 2
+    assert run_once(TINY, 0).methods["visibility"].cameras != planned.cameras
+    # The forest a report regenerates is the one the run used.
+    assert make_forest(TINY, 1).scene.n_faces == a.n_faces
+
+
+def test_study_results_do_not_depend_on_parallelism():
+    serial = run_study(TINY, jobs=1)
+    parallel = run_study(TINY, jobs=2)
+    assert [r.run for r in parallel] == [0, 1]
+    for s, p in zip(serial, parallel, strict=True):
+        assert s.methods["geometry"].cameras == p.methods["geometry"].cameras
+        assert s.methods["random"].targets_seen == p.methods["random"].targets_seen
+    table = summarize(serial, (0, 2))
+    seen = [r.methods["nadir"].targets_seen[2] for r in serial]
+    assert table["nadir"][2] == (sum(seen) / 2, min(seen), max(seen))
+
+
+def test_study_on_a_dask_local_cluster():
+    distributed = pytest.importorskip("dask.distributed")
+    config = dataclasses.replace(TINY, methods=("visibility", "random"))
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        results = run_study(config, scheduler=cluster.scheduler_address)
+    local = run_study(config, jobs=1)
+    assert [r.run for r in results] == [0, 1]
+    for remote, here in zip(results, local, strict=True):
+        assert remote.methods["visibility"].cameras == here.methods["visibility"].cameras
+
+
+@pytest.mark.parametrize("kwargs", [dict(runs=0), dict(methods=("nope",)),
+                                    dict(methods=("random", "random")), dict(methods=()),
+                                    dict(seed=-1)])
+def test_bad_study_config(kwargs):
+    with pytest.raises(InputError):
+        StudyConfig(**kwargs)
+
+
+def test_unreachable_scheduler_is_an_input_error():
+    pytest.importorskip("dask.distributed")
+    with pytest.raises(InputError, match="--scheduler"):
+        run_study(dataclasses.replace(TINY, runs=1), scheduler="tcp://127.0.0.1:9")

@@ -1,0 +1,101 @@
+"""The simulator's commands end to end: forest, render, simulate, demo."""
+
+import json
+
+import numpy as np
+import pytest
+from PIL import Image
+from typer.testing import CliRunner
+
+from nbvplan.cli import app
+from nbvplan.io.cameras import read_camera_file
+from nbvplan.io.mesh import load_scene
+
+
+def run(*args):
+    return CliRunner().invoke(app, [str(a) for a in args])
+
+
+@pytest.fixture(scope="module")
+def forest_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("forest")
+    result = run("forest", "--seed", 2, "--targets", 12, "--out", out)
+    assert result.exit_code == 0, result.output
+    return out
+
+
+def test_forest_writes_scene_targets_cameras_and_pictures(forest_dir):
+    names = sorted(p.name for p in forest_dir.iterdir())
+    assert names == ["cameras.json", "oblique.png", "scene.ply", "targets.json", "targets.ply",
+                     "top.png"]
+    scene = load_scene(forest_dir / "scene.ply")
+    assert set(np.unique(scene.face_labels)) == {1, 2, 3}  # no target faces in the scene
+    targets = json.loads((forest_dir / "targets.json").read_text())
+    assert len(targets["targets"]) == 12 and targets["seed"] == 2
+    assert set(np.unique(load_scene(forest_dir / "targets.ply").face_labels)) == {4}
+    cams = read_camera_file(forest_dir / "cameras.json")
+    assert len(cams.cameras) == 36 and all(c.camera.pitch_deg == -90 for c in cams.cameras)
+    top = np.asarray(Image.open(forest_dir / "top.png"))
+    assert top.ndim == 3 and top.std() > 10  # a picture, not a flat colour
+
+
+def test_forest_is_deterministic(tmp_path, forest_dir):
+    result = run("forest", "--seed", 2, "--targets", 12, "--out", tmp_path)
+    assert result.exit_code == 0
+    for name in ("scene.ply", "targets.json", "cameras.json"):
+        assert (tmp_path / name).read_bytes() == (forest_dir / name).read_bytes()
+
+
+def test_render_a_plan(forest_dir, tmp_path):
+    plan_dir = tmp_path / "plan"
+    result = run("plan", forest_dir / "scene.ply", "--cameras", forest_dir / "cameras.json",
+                 "--views", 1, "--population", 6, "--generations", 1, "--exact",
+                 "--out", plan_dir)
+    assert result.exit_code == 0, result.output
+    out = tmp_path / "renders"
+    result = run("render", forest_dir / "scene.ply", "--cameras", plan_dir / "plan.json",
+                 "--targets", forest_dir / "targets.ply", "--scale", 0.25, "--out", out)
+    assert result.exit_code == 0, result.output
+    image = Image.open(out / "nbv_01.png")
+    assert image.size == (160, 120)
+    named = run("render", forest_dir / "scene.ply", "--cameras", plan_dir / "plan.json",
+                "--names", "init_00,nope", "--out", out)
+    assert named.exit_code == 2 and "nope" in named.output
+
+
+def test_simulate_writes_results_summary_and_figures(tmp_path):
+    out = tmp_path / "study"
+    result = run("simulate", "--runs", 2, "--views", 2, "--fitness", "visibility,random",
+                 "--population", 6, "--generations", 1, "--jobs", 2, "--exact", "--out", out)
+    assert result.exit_code == 0, result.output
+    data = json.loads((out / "results.json").read_text())
+    assert [r["run"] for r in data["runs"]] == [0, 1]
+    assert set(data["runs"][0]["methods"]) == {"visibility", "random"}
+    seen = data["runs"][0]["methods"]["visibility"]["targets_seen"]
+    assert len(seen) == 3 and seen == sorted(seen)
+    summary = (out / "summary.md").read_text()
+    assert "| visibility |" in summary and "N = 2" in summary
+    for figure in ("targets_seen.png", "target_pixels.png", "convergence_visibility.png",
+                   "alpha.png", "example_scene.png"):
+        assert (out / figure).stat().st_size > 5000, figure
+
+
+@pytest.mark.parametrize(("args", "needle"), [
+    (["--fitness", "visibility,teleport"], "teleport"),
+    (["--runs", "0"], "--runs"),
+    (["--scheduler", "tcp://127.0.0.1:9"], "--scheduler"),
+])
+def test_simulate_bad_input(tmp_path, args, needle):
+    result = run("simulate", "--views", 1, "--runs", 1, "--population", 4, "--generations", 0,
+                 "--out", tmp_path / "s", *args)
+    assert result.exit_code == 2, result.output
+    assert needle in result.output
+    assert not (tmp_path / "s" / "results.json").exists()
+
+
+def test_demo_end_to_end(tmp_path):
+    result = run("demo", "--views", 1, "--out", tmp_path / "demo")
+    assert result.exit_code == 0, result.output
+    summary = (tmp_path / "demo" / "summary.md").read_text()
+    for method in ("visibility", "geometry", "random", "nadir", "oblique-grid"):
+        assert f"| {method} |" in summary
