@@ -154,7 +154,9 @@ def plan(
     fitness: Fitness = typer.Option(Fitness.visibility, "--fitness",
                                     help="visibility = J_v (paper eq. 4), geometry = J_d."),
     area: str = typer.Option(None, "--area", help="X0,Y0,X1,Y1: camera x/y bounds in metres "
-                             "(default: the mesh footprint)."),
+                             "(default: the mesh footprint grown by --margin)."),
+    margin: float = typer.Option(15.0, "--margin", help="Metres the default x/y bounds extend "
+                                 "beyond the mesh footprint, so views can look in from outside."),
     z_range: str = typer.Option(None, "--z-range", help="ZMIN,ZMAX: camera altitude band in "
                                 "the mesh frame (default: 5 to 25 m above the mesh's top)."),
     pitch_range: str = typer.Option("-90,-20", "--pitch-range",
@@ -188,7 +190,9 @@ def plan(
     scene, camera_file = load_inputs(mesh, cameras, camera_model)
     out_dir = ensure_writable_dir(out)
     placed = placed_records(camera_file)
-    bounds = default_bounds(scene, area_m, z_m, pitch)
+    if not (math.isfinite(margin) and margin >= 0):
+        raise InputError("--margin", "", f"must be a finite number >= 0, got {margin}")
+    bounds = default_bounds(scene, area_m, z_m, pitch, margin_m=margin)
     config = PlannerConfig(fitness=fitness.value, n_threads=threads, exact=exact,
                            evolution=EvolutionConfig(population=population,
                                                      generations=generations))

@@ -25,6 +25,11 @@ GROUND_BAND_M = 0.5
 """On a mesh without labels, 'ground' is every vertex within this height above the lowest
 surface (the lowest vertex in its 1 m x 1 m column of the mesh's footprint)."""
 
+DEFAULT_AREA_MARGIN_M = 15.0
+"""Default growth of the mesh footprint on each side for the cameras' x, y bounds. Measured on
+the default forest (run 0 of the study, 20 views): J_v found 58 of 100 targets with cameras
+held over the 30 m area and 98 with 15 m of margin; ground-only J_v 69 and 99."""
+
 DEFAULT_CLEARANCE_M = 5.0
 """Default safe band: from this far above the highest point of the mesh ..."""
 DEFAULT_BAND_HEIGHT_M = 20.0
@@ -113,15 +118,20 @@ class Plan:
 
 def default_bounds(scene: Scene, area_m: tuple[float, float, float, float] | None = None,
                    z_range_m: tuple[float, float] | None = None,
-                   pitch_range_deg: tuple[float, float] = (-90.0, -20.0)) -> SearchBounds:
-    """Pose box: the mesh footprint (or ``area_m`` = x0, y0, x1, y1) and a safe altitude band.
+                   pitch_range_deg: tuple[float, float] = (-90.0, -20.0),
+                   margin_m: float = DEFAULT_AREA_MARGIN_M) -> SearchBounds:
+    """Pose box: x, y over ``area_m`` (x0, y0, x1, y1), by default the mesh footprint grown by
+    ``margin_m`` on every side, and a safe altitude band.
 
-    The default band starts ``DEFAULT_CLEARANCE_M`` above the highest point of the mesh and is
-    ``DEFAULT_BAND_HEIGHT_M`` high.
+    The margin lets a camera stand outside the area and look in under the crowns at its edge,
+    as the paper's "range close to the area of interest" allows. The default band starts
+    ``DEFAULT_CLEARANCE_M`` above the highest point of the mesh and is ``DEFAULT_BAND_HEIGHT_M``
+    high.
     """
     lower, upper = scene.bounds_m
     if area_m is None:
-        area_m = (lower[0], lower[1], upper[0], upper[1])
+        area_m = (lower[0] - margin_m, lower[1] - margin_m, upper[0] + margin_m,
+                  upper[1] + margin_m)
     if z_range_m is None:
         z_range_m = (upper[2] + DEFAULT_CLEARANCE_M,
                      upper[2] + DEFAULT_CLEARANCE_M + DEFAULT_BAND_HEIGHT_M)

@@ -31,6 +31,7 @@ def study_json(config: StudyConfig, results: Sequence[RunResult], wall_s: float 
         "config": {"runs": config.runs, "views": config.views, "methods": list(config.methods),
                    "seed": config.seed, "nadir_altitude_m": config.nadir_altitude_m,
                    "pitch_range_deg": list(config.pitch_range_deg),
+                   "area_margin_m": config.area_margin_m,
                    "resolution_scale": config.resolution_scale, "exact": config.exact,
                    "forest": asdict(config.forest), "evolution": asdict(config.evolution)},
         "wall_s": wall_s,

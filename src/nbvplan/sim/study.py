@@ -19,7 +19,7 @@ import numpy as np
 from nbvplan.camera import Camera
 from nbvplan.errors import InputError
 from nbvplan.optimize import EvolutionConfig
-from nbvplan.planner import PlannerConfig, default_bounds, plan_views
+from nbvplan.planner import DEFAULT_AREA_MARGIN_M, PlannerConfig, default_bounds, plan_views
 from nbvplan.sim.baselines import oblique_grid_views, random_nadir_views, random_views
 from nbvplan.sim.forest import (
     DEFAULT_NADIR_ALTITUDE_M,
@@ -58,6 +58,8 @@ class StudyConfig:
     """Altitude of the initial grid and of the nadir and oblique baselines, above ground."""
     pitch_range_deg: tuple[float, float] = (-90.0, -20.0)
     """Gimbal pitch range of the planned and random views."""
+    area_margin_m: float = DEFAULT_AREA_MARGIN_M
+    """How far outside the area the planned and random views may stand, metres."""
     resolution_scale: float = 1.0
     """Render resolution for detection, relative to the default 640 x 480."""
     seed: int = 0
@@ -76,6 +78,8 @@ class StudyConfig:
                              f"{', '.join(ALL_METHODS)}")
         if len(set(self.methods)) != len(self.methods):
             raise InputError("", "methods", "a method is listed twice")
+        if not (0.0 <= self.area_margin_m <= 1000.0):
+            raise InputError("", "area_margin_m", "must be in [0, 1000] metres")
         if not (self.resolution_scale > 0):
             raise InputError("", "resolution_scale", "must be > 0")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
@@ -146,7 +150,10 @@ def run_once(config: StudyConfig, run: int, n_threads: int | None = 1,
                                                                strict=True)}
     intrinsics = default_intrinsics()
     initial = initial_nadir_cameras(forest, intrinsics, config.nadir_altitude_m)
-    bounds = default_bounds(forest.scene, area_m=forest.area_m,
+    x0, y0, x1, y1 = forest.area_m
+    margin = config.area_margin_m
+    bounds = default_bounds(forest.scene, area_m=(x0 - margin, y0 - margin, x1 + margin,
+                                                  y1 + margin),
                             pitch_range_deg=config.pitch_range_deg)
     initial_pixels = detect_targets(forest, initial, config.resolution_scale)
     results: dict[str, MethodResult] = {}
