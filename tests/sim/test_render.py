@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import box
 
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.errors import InputError
@@ -32,16 +33,6 @@ from nbvplan.sim.render import (
 SMALL_K = Intrinsics.from_hfov(160, 120, 70.0)
 
 
-def box_mesh(lower, upper):
-    """A closed axis-aligned box: 8 vertices, 12 outward-facing triangles."""
-    (x0, y0, z0), (x1, y1, z1) = lower, upper
-    vertices = np.array([[x0, y0, z0], [x1, y0, z0], [x1, y1, z0], [x0, y1, z0],
-                         [x0, y0, z1], [x1, y0, z1], [x1, y1, z1], [x0, y1, z1]], dtype=float)
-    faces = np.array([[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
-                      [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7]])
-    return vertices, faces
-
-
 def plane_scene(z=0.0, half=1000.0):
     vertices = np.array([[-half, -half, z], [half, -half, z], [half, half, z], [-half, half, z]])
     return Scene.from_arrays(vertices, [[0, 1, 2], [0, 2, 3]], [FaceLabel.GROUND] * 2)
@@ -51,7 +42,7 @@ def hand_forest(target_boxes, occluders=()):
     """A flat 10 m x 10 m ground, optional opaque boxes (labelled FOLIAGE), box targets."""
     terrain = Terrain(origin_m=(0.0, 0.0), spacing_m=(1.0, 1.0), heights_m=np.zeros((11, 11)))
     parts = [(*terrain.vertices_faces(), FaceLabel.GROUND)]
-    parts += [(*box_mesh(lo, hi), FaceLabel.FOLIAGE) for lo, hi in occluders]
+    parts += [(*box(lo, hi), FaceLabel.FOLIAGE) for lo, hi in occluders]
     vertices, faces, labels, offset = [], [], [], 0
     for v, f, label in parts:
         vertices.append(v)
@@ -62,7 +53,7 @@ def hand_forest(target_boxes, occluders=()):
                               np.concatenate(labels))
     targets = []
     for i, (lo, hi) in enumerate(target_boxes):
-        v, f = box_mesh(lo, hi)
+        v, f = box(lo, hi)
         centre = ((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.0)
         targets.append(Target(index=i, vertices_m=v, faces=f, centre_m=centre, heading_deg=0.0,
                               posture=Posture.LYING))

@@ -117,11 +117,13 @@ def _revealed_target_figure(path: Path, result: RunResult, forest: Forest,
     scene = forest.scene_with_targets()
     ids = forest.face_target_ids()
     plt = _pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.4))
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.4))
+    renders = {}
     for ax, camera, title in ((axes[0], nadir_camera, f"nearest nadir view {nadir_camera.name}"),
                               (axes[1], planned_camera,
                                f"planned view {planned_camera.name} ({method})")):
         image = render(scene, camera, ids)
+        renders[camera.name] = image
         ax.imshow(image.rgb)
         mask = image.target_ids == target
         if mask.any():
@@ -130,9 +132,16 @@ def _revealed_target_figure(path: Path, result: RunResult, forest: Forest,
                                        cols.max() - cols.min() + 12,
                                        rows.max() - rows.min() + 12, fill=False,
                                        edgecolor="yellow", linewidth=1.5))
-        shown = int(mask.sum())
-        ax.set_title(f"{title}: target {target}, {shown} px")
+        ax.set_title(f"{title}: target {target}, {int(mask.sum())} px", fontsize=10)
         ax.axis("off")
+    # The planned view again, cropped around the target so that its red pixels show.
+    image = renders[planned_camera.name]
+    rows, cols = np.nonzero(image.target_ids == target)
+    half = max(20, int(max(np.ptp(rows), np.ptp(cols))))
+    r0, c0 = max(0, rows.mean().astype(int) - half), max(0, cols.mean().astype(int) - half)
+    axes[2].imshow(image.rgb[r0:r0 + 2 * half, c0:c0 + 2 * half], interpolation="nearest")
+    axes[2].set_title(f"planned view, zoomed on target {target}", fontsize=10)
+    axes[2].axis("off")
     fig.suptitle(f"Target {target} is hidden from all {len(result.initial)} nadir views and "
                  f"seen from a planned one")
     _save(fig, path)
