@@ -529,11 +529,23 @@ def _run_and_write_study(out_dir: Path, config, jobs, scheduler, command) -> Non
     from nbvplan.sim.study import make_forest, run_study
 
     start = time.perf_counter()
+    finished = []
+
+    def on_run(result) -> None:
+        # Every finished run is on disk at once: an interrupted study keeps what it measured.
+        finished.append(result)
+        finished.sort(key=lambda r: r.run)
+        write_results_json(out_dir / "results.json", config, finished, None)
+        write_text_atomic(out_dir / "summary.md", summary_markdown(config, finished, None,
+                                                                   command))
+        progress.update(task, advance=1, info=f"run {result.run}: {result.seconds:.0f} s")
+        if not console.is_terminal:
+            console.print(f"run {result.run} finished in {result.seconds:.0f} s "
+                          f"({len(finished)} of {config.runs})")
+
     with progress_bars() as progress:
         task = progress.add_task("runs", total=config.runs, info="")
-        results = run_study(config, jobs=jobs, scheduler=scheduler,
-                            on_run=lambda r: progress.update(
-                                task, advance=1, info=f"run {r.run}: {r.seconds:.0f} s"))
+        results = run_study(config, jobs=jobs, scheduler=scheduler, on_run=on_run)
     wall_s = time.perf_counter() - start
     write_results_json(out_dir / "results.json", config, results, wall_s)
     summary = summary_markdown(config, results, wall_s, command)

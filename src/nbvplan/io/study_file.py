@@ -34,6 +34,7 @@ def study_json(config: StudyConfig, results: Sequence[RunResult], wall_s: float 
                    "area_margin_m": config.area_margin_m,
                    "resolution_scale": config.resolution_scale, "exact": config.exact,
                    "forest": asdict(config.forest), "evolution": asdict(config.evolution)},
+        "complete": len(results) == config.runs,
         "wall_s": wall_s,
         "runs": [{
             "run": r.run, "n_faces": r.n_faces, "n_targets": r.n_targets, "seconds": r.seconds,
@@ -64,8 +65,10 @@ def summary_markdown(config: StudyConfig, results: Sequence[RunResult],
     """The table of mean/min/max targets seen after 0, 5, 10 and 20 views per method."""
     n_targets = results[0].n_targets if results else 0
     views = summary_views(config.views)
+    partial = "" if len(results) == config.runs else f" (partial: {len(results)} of " \
+        f"{config.runs} runs finished)"
     lines = [f"# Study: {len(results)} runs, {config.views} views per method, "
-             f"{n_targets} targets per forest", ""]
+             f"{n_targets} targets per forest{partial}", ""]
     if command:
         lines += [f"Command: `{command}`", ""]
     if wall_s is not None:

@@ -50,6 +50,7 @@ def convergence_figure(histories: Mapping[int, np.ndarray], path: str | Path,
         ax.plot(generations, values[:, 1], color="tab:red", label="mean")
         ax.set_title(f"view {step}")
         ax.set_xlabel("generation")
+        ax.xaxis.get_major_locator().set_params(integer=True)
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("fitness")
     axes[0][0].legend(loc="lower right")
@@ -92,6 +93,7 @@ def curves_figure(views: Sequence[int], curves: Mapping[str, np.ndarray], path: 
     if total is not None:
         ax.axhline(total, color="grey", ls="--", lw=1)
     ax.set_xlabel("planned views added to the initial cameras")
+    ax.xaxis.get_major_locator().set_params(integer=True)
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(alpha=0.3)
