@@ -192,3 +192,43 @@ def test_pose_csv_needs_and_takes_a_camera_model(inputs, tmp_path):
     ok = run("coverage", mesh, "--cameras", csv_path, "--out", out,
              "--camera-model", "160,120,70")
     assert ok.exit_code == 0, ok.output
+
+
+def test_new_views_never_reuse_a_camera_name(inputs, tmp_path):
+    mesh, _ = inputs
+    cams = tmp_path / "flown.json"
+    # The team flew a plan and relabelled its views as initial, keeping their names.
+    records = [CameraRecord(Camera((x, 10.0, 15.0), -90, 0, K, name=f"nbv_0{i + 1}"), "initial")
+               for i, x in enumerate((5.0, 15.0))]
+    write_camera_file(cams, CameraFile(intrinsics=K, cameras=tuple(records)))
+    result = run("plan", mesh, "--cameras", cams, "--views", 2, "--out", tmp_path / "o", *FAST)
+    assert result.exit_code == 0, result.output
+    names = [r.camera.name for r in read_camera_file(tmp_path / "o" / "plan.json").cameras]
+    assert names == ["nbv_01", "nbv_02", "nbv_01_1", "nbv_02_1"]
+
+
+@pytest.mark.parametrize(("args", "needle"), [
+    (["--seed", "-1"], "--seed"),
+    (["--margin", "1e308"], "--margin"),
+    (["--z-range", "0,1e300"], "--z-range"),
+])
+def test_out_of_range_numbers_exit_2_before_loading(inputs, tmp_path, args, needle):
+    _, cams = inputs
+    result = run("plan", tmp_path / "not-read.ply", "--cameras", cams, "--out", tmp_path / "o",
+                 *args)
+    assert result.exit_code == 2, result.output
+    assert needle in result.output and "not-read.ply" not in result.output
+
+
+def test_select_leaves_out_candidates_that_are_placed_already(inputs, tmp_path):
+    mesh, cams = inputs
+    placed = read_camera_file(cams).cameras
+    candidates = tmp_path / "cands.json"
+    oblique = CameraRecord(Camera((-2, 10, 9), -40, 90, K, name="photo_9.jpg"), "candidate")
+    write_camera_file(candidates, CameraFile(intrinsics=K, cameras=(*placed, oblique)))
+    result = run("select", mesh, "--cameras", cams, "--candidates", candidates, "--views", 3,
+                 "--out", tmp_path / "sel")
+    assert result.exit_code == 0, result.output
+    assert "left out" in result.output
+    ranking = (tmp_path / "sel" / "ranking.csv").read_text().splitlines()
+    assert len(ranking) == 2 and "photo_9.jpg" in ranking[1]

@@ -21,6 +21,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from nbvplan.errors import InputError
+from nbvplan.io.atomic import ensure_writable_dir
 
 app = typer.Typer(
     help="Plan next-best views for a drone camera that must see the ground under a forest canopy.",
@@ -173,30 +174,32 @@ def plan(
 
     Example: nbvplan plan scene.ply --cameras cameras.json --views 20 --out plan/
     """
-    from nbvplan.io.atomic import ensure_writable_dir
-    from nbvplan.optimize import EvolutionConfig
+    from nbvplan.optimize import EvolutionConfig, SearchBounds
     from nbvplan.planner import PlannerConfig, default_bounds, plan_views
 
+    check_seed(seed)
     check_positive(views, "--views")
     check_positive(population, "--population", 2)
     check_positive(generations, "--generations", 0)
     if threads is not None:
         check_positive(threads, "--threads")
     area_m = parse_numbers(area, 4, "--area")
-    if area_m is not None and (area_m[0] > area_m[2] or area_m[1] > area_m[3]):
-        raise InputError("--area", "", "needs X0 <= X1 and Y0 <= Y1")
     z_m = parse_numbers(z_range, 2, "--z-range")
     pitch = parse_numbers(pitch_range, 2, "--pitch-range")
-    scene, camera_file = load_inputs(mesh, cameras, camera_model)
-    out_dir = ensure_writable_dir(out)
-    placed = placed_records(camera_file)
-    if not (math.isfinite(margin) and margin >= 0):
-        raise InputError("--margin", "", f"must be a finite number >= 0, got {margin}")
-    bounds = default_bounds(scene, area_m, z_m, pitch, margin_m=margin)
+    if not (math.isfinite(margin) and 0 <= margin <= 1e4):
+        raise InputError("--margin", "", f"must be a number in [0, 10000] m, got {margin}")
+    # The ranges themselves are checked before anything is loaded.
+    SearchBounds(x_m=area_m[0::2] if area_m else (0, 1), y_m=area_m[1::2] if area_m else (0, 1),
+                 z_m=z_m or (0, 1), pitch_deg=pitch)
     config = PlannerConfig(fitness=fitness.value, n_threads=threads, exact=exact,
                            evolution=EvolutionConfig(population=population,
                                                      generations=generations))
+    scene, camera_file = load_inputs(mesh, cameras, camera_model)
+    out_dir = ensure_writable_dir(out)
+    placed = placed_records(camera_file)
+    bounds = default_bounds(scene, area_m, z_m, pitch, margin_m=margin)
     first_step = 1 + max((r.step or 0 for r in placed if r.role == "planned"), default=0)
+    names = free_view_names({r.camera.name for r in camera_file.cameras}, first_step, views)
     rng = np.random.default_rng(seed)
 
     with progress_bars() as progress:
@@ -213,7 +216,8 @@ def plan(
 
         result = plan_views(scene, [r.camera for r in placed], camera_file.intrinsics, views,
                             bounds, rng, config, roi=roi.value, on_view=on_view,
-                            on_generation=on_generation, first_step=first_step)
+                            on_generation=on_generation, first_step=first_step,
+                            view_names=names)
 
     write_plan_outputs(out_dir, result, camera_file, placed)
     out_console.print(summary_table(result, f"{views} views, {fitness.value} fitness"))
@@ -222,6 +226,18 @@ def plan(
                       f"{result.initial_seen}; after planning: "
                       f"{result.initial_seen + sum(v.n_newly_seen for v in result.views)}")
     out_console.print(f"wrote {out_dir / 'plan.json'} and {out_dir / 'convergence.png'}")
+
+
+def free_view_names(taken: set[str], first_step: int, views: int) -> list[str]:
+    """``nbv_NN`` for each new step, with a suffix where a camera already has that name."""
+    names = []
+    for step in range(first_step, first_step + views):
+        name, k = f"nbv_{step:02d}", 1
+        while name in taken:
+            name, k = f"nbv_{step:02d}_{k}", k + 1
+        taken.add(name)
+        names.append(name)
+    return names
 
 
 def write_plan_outputs(out_dir: Path, result, camera_file, placed) -> None:
@@ -259,20 +275,27 @@ def select(
 
     Example: nbvplan select scene.ply --cameras initial.json --candidates photos.json --out sel/
     """
-    from nbvplan.io.atomic import ensure_writable_dir
     from nbvplan.io.cameras import read_camera_file
     from nbvplan.io.plan_file import write_ranking_csv
     from nbvplan.planner import PlannerConfig, select_views
 
+    check_seed(seed)
     check_positive(views, "--views")
     if threads is not None:
         check_positive(threads, "--threads")
-    scene, camera_file = load_inputs(mesh, cameras, camera_model)
     candidate_file = read_camera_file(candidates, intrinsics=parse_camera_model(camera_model),
                                       role="candidate")
+    scene, camera_file = load_inputs(mesh, cameras, camera_model)
     out_dir = ensure_writable_dir(out)
-    pool = [r.camera for r in candidate_file.cameras]
     placed = placed_records(camera_file)
+    placed_names = {r.camera.name for r in placed}
+    # A candidate named like a placed camera is that photo again: it is placed already.
+    pool = [r.camera for r in candidate_file.cameras if r.camera.name not in placed_names]
+    if len(pool) < len(candidate_file.cameras):
+        console.print(f"note: {len(candidate_file.cameras) - len(pool)} candidates share a name "
+                      "with a placed camera and were left out")
+    if not pool:
+        raise InputError(str(candidates), "cameras", "every candidate is already placed")
     config = PlannerConfig(fitness=fitness.value, n_threads=threads)
     with progress_bars() as progress:
         task = progress.add_task("views", total=min(views, len(pool)), info="")
@@ -281,7 +304,7 @@ def select(
                               on_view=lambda v: progress.update(task, advance=1,
                                                                 info=v.camera.name))
     write_plan_outputs(out_dir, result, camera_file, placed)
-    write_ranking_csv(out_dir / "ranking.csv", result, [c.name for c in pool])
+    write_ranking_csv(out_dir / "ranking.csv", result)
     out_console.print(summary_table(result, f"{len(result.views)} of {len(pool)} candidates"))
     out_console.print(f"wrote {out_dir / 'plan.json'} and {out_dir / 'ranking.csv'}")
 
@@ -300,10 +323,10 @@ def coverage(
 
     Example: nbvplan coverage scene.ply --cameras plan/plan.json --out coverage.ply
     """
-    from nbvplan.io.atomic import ensure_writable_dir
     from nbvplan.io.mesh import coverage_colors, write_ply
     from nbvplan.planner import coverage_shares, view_counts
 
+    check_seed(seed)
     if threads is not None:
         check_positive(threads, "--threads")
     if out.suffix.lower() != ".ply":
@@ -355,7 +378,6 @@ def forest(
     import dataclasses
 
     from nbvplan.camera import Camera
-    from nbvplan.io.atomic import ensure_writable_dir
     from nbvplan.io.cameras import CameraFile, CameraRecord, write_camera_file
     from nbvplan.io.forest_files import write_forest, write_png
     from nbvplan.sim.forest import (
@@ -424,6 +446,7 @@ def render_views(
     targets: Path = typer.Option(None, "--targets", help="Targets mesh (targets.ply) to show."),
     scale: float = typer.Option(1.0, "--scale", help="Resolution relative to the camera's."),
     camera_model: str = CAMERA_MODEL_OPTION,
+    seed: int = typer.Option(0, "--seed", help="Unused (rendering is deterministic)."),
 ) -> None:
     """Render chosen cameras of a plan as shaded PNGs (ground brown, foliage green, targets red).
 
@@ -431,11 +454,11 @@ def render_views(
     --out renders/
     """
     from nbvplan.camera import Camera
-    from nbvplan.io.atomic import ensure_writable_dir
     from nbvplan.io.cameras import read_camera_file
     from nbvplan.io.forest_files import load_scene_with_targets, write_png
     from nbvplan.sim.render import render
 
+    check_seed(seed)
     if not (math.isfinite(scale) and 0 < scale <= 8):
         raise InputError("--scale", "", f"must be in (0, 8], got {scale}")
     camera_file = read_camera_file(cameras, intrinsics=parse_camera_model(camera_model))
@@ -451,13 +474,18 @@ def render_views(
         records = [r for r in records if r.role == "planned"]
     scene = load_scene_with_targets(mesh, targets)
     out_dir = ensure_writable_dir(out)
+    used_stems: set[str] = set()
     with progress_bars() as progress:
         task = progress.add_task("renders", total=len(records), info="")
         for record in records:
             original = record.camera
             camera = Camera(original.position_m, original.pitch_deg, original.yaw_deg,
                             original.intrinsics.scaled(scale), original.name)
-            write_png(out_dir / f"{_file_stem(camera.name)}.png", render(scene, camera).rgb)
+            stem = _file_stem(camera.name)
+            while stem in used_stems:  # two names that map to one file name
+                stem += "_"
+            used_stems.add(stem)
+            write_png(out_dir / f"{stem}.png", render(scene, camera).rgb)
             progress.update(task, advance=1, info=camera.name)
     out_console.print(f"wrote {len(records)} renders to {out_dir}")
 
@@ -494,7 +522,7 @@ def simulate(
     config = _study_config(runs, views, fitness, population, generations, seed, exact)
     if jobs is not None:
         check_positive(jobs, "--jobs")
-    out_dir = _ensure_out(out)
+    out_dir = ensure_writable_dir(out)
     command = "nbvplan simulate " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else None
     _run_and_write_study(out_dir, config, jobs, scheduler, command)
 
@@ -512,12 +540,6 @@ def _study_config(runs, views, fitness, population, generations, seed, exact):
                        exact=exact,
                        evolution=EvolutionConfig(population=population,
                                                  generations=generations))
-
-
-def _ensure_out(out: Path) -> Path:
-    from nbvplan.io.atomic import ensure_writable_dir
-
-    return ensure_writable_dir(out)
 
 
 def _run_and_write_study(out_dir: Path, config, jobs, scheduler, command) -> None:
@@ -569,7 +591,7 @@ def demo(
     """
     config = _study_config(1, views, "visibility,geometry,random,nadir,oblique-grid", 50, 20,
                            seed, exact)
-    out_dir = _ensure_out(out)
+    out_dir = ensure_writable_dir(out)
     _run_and_write_study(out_dir, config, None, None, f"nbvplan demo --views {views} "
                          f"--seed {seed}" + (" --exact" if exact else ""))
 

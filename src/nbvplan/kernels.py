@@ -120,5 +120,7 @@ def warm_up() -> None:
     normals = np.array([[0.0, 0.0, -1.0], [1.0, 0, -1], [0, 1.0, -1], [-1.0, 0, -1],
                         [0, -1.0, -1]])
     clear = np.ones(4, dtype=np.bool_)
+    rotation = np.eye(3)
+    rotation.setflags(write=False)  # as Camera.rotation_cam_from_world: one compiled signature
     sky_fitness(rows, points, index, index, np.array([0.0, 0.0, 10.0]), normals, 1e-3, clear, 2,
-                GEOMETRY, np.ones(1), np.zeros((1, 6)), np.zeros(1), np.eye(3), 100.0, 1.0)
+                GEOMETRY, np.ones(1), np.zeros((1, 6)), np.zeros(1), rotation, 100.0, 1.0)

@@ -1,4 +1,5 @@
-"""Search for the next best view: an evolutionary algorithm (DEAP) and brute force.
+"""Search for the next best view: the evolutionary algorithm (DEAP); brute force over a finite
+candidate set needs no search and lives in :func:`nbvplan.planner.select_views`.
 
 This is the only module that imports DEAP. Its global state (``creator`` classes and the stdlib
 ``random`` generator its operators draw from) stays here; callers get our own types.
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import math
 import random
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -18,7 +20,12 @@ import numpy as np
 
 from nbvplan.errors import InputError
 
-GENE_NAMES = ("x_m", "y_m", "z_m", "pitch_deg", "yaw_deg")
+MAX_RANGE = 1e7
+"""Widest accepted range of one gene (metres or degrees): beyond it is a unit mistake."""
+
+_DEAP_RANDOM_LOCK = threading.Lock()
+"""DEAP's operators draw from the one global stdlib ``random``: two searches on threads of one
+process would interleave their draws, so searches take turns."""
 
 BatchObjective = Callable[[np.ndarray], np.ndarray]
 """Scores a batch of gene vectors: (P, 5) float64 -> (P,) float64 fitness (higher is better)."""
@@ -36,6 +43,8 @@ def _check_interval(name: str, interval: tuple[float, float], lower: float = -ma
         raise InputError("", name, f"minimum {lo:g} is above maximum {hi:g}")
     if lo < lower or hi > upper:
         raise InputError("", name, f"must lie within [{lower:g}, {upper:g}], got {lo:g},{hi:g}")
+    if hi - lo > MAX_RANGE:
+        raise InputError("", name, f"spans {hi - lo:g}, more than {MAX_RANGE:g}")
     return lo, hi
 
 
@@ -53,11 +62,12 @@ class SearchBounds:
     """Gimbal pitch range; 0 = horizon, -90 = nadir."""
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "x_m", _check_interval("area x", self.x_m))
-        object.__setattr__(self, "y_m", _check_interval("area y", self.y_m))
-        object.__setattr__(self, "z_m", _check_interval("z-range", self.z_m))
+        # Fields are named by the command-line options that set them.
+        object.__setattr__(self, "x_m", _check_interval("--area (x)", self.x_m))
+        object.__setattr__(self, "y_m", _check_interval("--area (y)", self.y_m))
+        object.__setattr__(self, "z_m", _check_interval("--z-range", self.z_m))
         object.__setattr__(self, "pitch_deg",
-                           _check_interval("pitch-range", self.pitch_deg, -90.0, 90.0))
+                           _check_interval("--pitch-range", self.pitch_deg, -90.0, 90.0))
 
     @property
     def lower(self) -> np.ndarray:
@@ -111,9 +121,12 @@ class EvolutionConfig:
                 raise InputError("", name, f"must be an integer >= {minimum}, got {value!r}")
         for name in ("crossover_prob", "mutation_prob", "mutation_gene_prob"):
             value = getattr(self, name)
-            if not (isinstance(value, int | float) and 0.0 <= value <= 1.0):
+            if isinstance(value, bool) or not (isinstance(value, int | float)
+                                               and 0.0 <= value <= 1.0):
                 raise InputError("", name, f"must be a probability in [0, 1], got {value!r}")
-        if not (math.isfinite(self.mutation_sigma_fraction) and self.mutation_sigma_fraction > 0):
+        sigma = self.mutation_sigma_fraction
+        if isinstance(sigma, bool) or not (isinstance(sigma, int | float) and math.isfinite(sigma)
+                                           and sigma > 0):
             raise InputError("", "mutation_sigma_fraction", "must be finite and > 0")
 
     @property
@@ -174,6 +187,11 @@ def evolve(objective: BatchObjective, bounds: SearchBounds, config: EvolutionCon
     that one seed gives one result. ``keep`` > 1 also returns that many of the best distinct
     individuals, for a caller that re-scores them with a more exact objective.
     """
+    with _DEAP_RANDOM_LOCK:
+        return _evolve(objective, bounds, config, rng, on_generation, keep)
+
+
+def _evolve(objective, bounds, config, rng, on_generation, keep) -> SearchResult:
     from deap import algorithms, base, tools
 
     (individual_type,) = _deap_types()

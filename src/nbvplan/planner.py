@@ -7,6 +7,7 @@ and brute force over a finite set of candidate cameras, e.g. photos already take
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -67,9 +68,13 @@ class PlannerConfig:
                              f"must be one of {', '.join(FITNESS_KINDS)}, got {self.fitness!r}")
         if not (0.0 < self.segment_epsilon < 0.1):
             raise InputError("", "segment_epsilon", "must be in (0, 0.1)")
-        if isinstance(self.finalists, bool) or not isinstance(self.finalists, int) \
-                or self.finalists < 1:
-            raise InputError("", "finalists", f"must be an integer >= 1, got {self.finalists!r}")
+        for name, low, high in (("finalists", 1, 10_000), ("sky_grid", 2, 256)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+                raise InputError("", name, f"must be an integer in {low}..{high}, got {value!r}")
+        if self.n_threads is not None and (isinstance(self.n_threads, bool) or not isinstance(
+                self.n_threads, int) or self.n_threads < 1):
+            raise InputError("", "threads", f"must be an integer >= 1, got {self.n_threads!r}")
 
 
 @dataclass(frozen=True)
@@ -143,8 +148,8 @@ def default_bounds(scene: Scene, area_m: tuple[float, float, float, float] | Non
 def roi_vertex_ids(scene: Scene, roi: str = "all") -> np.ndarray:
     """(K,) int64 vertices the fitness is summed over.
 
-    ``all``: every vertex. ``ground``: vertices labelled ground (or target) when the mesh has
-    labels, else those within ``GROUND_BAND_M`` of the lowest surface (see there).
+    ``all``: every vertex. ``ground``: vertices labelled ground when the mesh has labels, else
+    those within ``GROUND_BAND_M`` of the lowest surface (see there).
     """
     if roi == "all":
         return np.arange(scene.n_vertices)
@@ -218,7 +223,7 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
                config: PlannerConfig | None = None, roi: str = "all",
                on_view: Callable[[PlannedView], None] | None = None,
                on_generation: Callable[[int, GenerationStats], None] | None = None,
-               first_step: int = 1) -> Plan:
+               first_step: int = 1, view_names: Sequence[str] | None = None) -> Plan:
     """Plan ``n_views`` next best views greedily with the evolutionary search.
 
     Parameters
@@ -233,6 +238,7 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
     roi : ``all`` or ``ground``: which vertices the fitness is summed over
     on_view, on_generation : progress callbacks (the core never prints)
     first_step : step number of the first new view (views already planned keep theirs)
+    view_names : a name per new view (default ``nbv_NN`` with the step number)
     """
     _check_views(n_views)
     config = config or PlannerConfig()
@@ -271,8 +277,11 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
                 exact = exact_objective(finalists)
                 best = int(np.argmax(exact))
                 genes, fitness = tuple(finalists[best]), float(exact[best])
+                result = dataclasses.replace(result,
+                                             n_evaluations=result.n_evaluations + len(exact))
         x, y, z, pitch, yaw = genes
-        camera = Camera((x, y, z), pitch, yaw, intrinsics, name=f"nbv_{step:02d}")
+        name = f"nbv_{step:02d}" if view_names is None else view_names[step - first_step]
+        camera = Camera((x, y, z), pitch, yaw, intrinsics, name=name)
         seen = state.visibility.visible(camera)
         view = state.place(step, camera, seen, fitness, history=result.history,
                            n_evaluations=result.n_evaluations)

@@ -46,13 +46,13 @@ def plan_camera_file(plan: Plan, intrinsics: Intrinsics,
                       origin=origin)
 
 
-def write_ranking_csv(path: str | Path, plan: Plan, photo_names: Sequence[str]) -> None:
-    """``rank,photo,fitness,n_seen,n_newly_seen`` for the views brute force picked, best first."""
+def write_ranking_csv(path: str | Path, plan: Plan) -> None:
+    """``rank,photo,fitness,n_seen,n_newly_seen`` for the views brute force picked, best first
+    (the photo is the candidate camera's name)."""
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(["rank", "photo", "fitness", "n_seen", "n_newly_seen"])
     for view in plan.views:
-        name = (photo_names[view.candidate_index] if view.candidate_index is not None
-                else view.camera.name)
-        writer.writerow([view.step, name, repr(view.fitness), view.n_seen, view.n_newly_seen])
+        writer.writerow([view.step, view.camera.name, repr(view.fitness), view.n_seen,
+                         view.n_newly_seen])
     write_text_atomic(path, buffer.getvalue())

@@ -27,8 +27,9 @@ def _save(fig, path: str | Path) -> None:
 
 
 def representative_steps(n_views: int) -> list[int]:
-    """The first, middle and last view steps (1-based, distinct), as the paper plots them."""
-    return sorted({1, (n_views + 1) // 2 + (1 if n_views >= 20 else 0), n_views} - {0})
+    """The first, middle and last view steps (1-based, distinct): 1, 11 and 20 of 20 views,
+    as the paper plots them."""
+    return sorted({1, n_views // 2 + 1, n_views} - {0})
 
 
 def convergence_figure(histories: Mapping[int, np.ndarray], path: str | Path,
@@ -134,33 +135,4 @@ def cameras_figure(points_w: np.ndarray, point_colors: np.ndarray,
     ax.legend(loc="upper left")
     if title:
         ax.set_title(title)
-    _save(fig, path)
-
-
-def coverage_map_figure(points_w: np.ndarray, counts_by_panel: Mapping[str, np.ndarray],
-                        path: str | Path, cell_m: float = 0.5) -> None:
-    """Top-down maps of the mesh coloured by camera count (blue few, red many), side by side.
-
-    Each cell shows the count of its highest vertex (what a top-down viewer sees); all panels
-    share one colour scale.
-    """
-    plt = _pyplot()
-    lower = points_w[:, :2].min(axis=0)
-    cells = np.floor((points_w[:, :2] - lower) / cell_m).astype(np.int64)
-    shape = cells.max(axis=0) + 1
-    order = np.argsort(points_w[:, 2])  # later (higher) vertices overwrite lower ones
-    vmax = max(1, max(int(np.max(c)) for c in counts_by_panel.values()))
-    fig, axes = plt.subplots(1, len(counts_by_panel), figsize=(5 * len(counts_by_panel), 4.6),
-                             squeeze=False)
-    image = None
-    for ax, (label, counts) in zip(axes[0], counts_by_panel.items(), strict=True):
-        grid = np.full(shape, np.nan)
-        grid[cells[order, 0], cells[order, 1]] = np.asarray(counts, dtype=float)[order]
-        extent = (lower[0], lower[0] + shape[0] * cell_m, lower[1], lower[1] + shape[1] * cell_m)
-        image = ax.imshow(grid.T, origin="lower", extent=extent, cmap="jet", vmin=0, vmax=vmax,
-                          interpolation="nearest")
-        ax.set_title(label)
-        ax.set_xlabel("x east (m)")
-        ax.set_ylabel("y north (m)")
-    fig.colorbar(image, ax=axes[0].tolist(), label="cameras that see the vertex", shrink=0.85)
     _save(fig, path)

@@ -15,13 +15,11 @@ from nbvplan.report.figures import (
     cameras_figure,
     convergence_figure,
     curves_figure,
+    representative_steps,
 )
 from nbvplan.sim.forest import Forest
 from nbvplan.sim.render import LABEL_RGB, render
 from nbvplan.sim.study import PLANNED_METHODS, RunResult, StudyConfig
-
-CONVERGENCE_STEPS = (1, 11, 20)
-"""The views whose search the paper plots (first, 11th and 20th)."""
 
 
 def write_study_figures(out_dir: Path, config: StudyConfig, results: Sequence[RunResult],
@@ -49,7 +47,7 @@ def write_study_figures(out_dir: Path, config: StudyConfig, results: Sequence[Ru
     for method in methods:
         if method not in PLANNED_METHODS:
             continue
-        steps = [s for s in CONVERGENCE_STEPS if s <= config.views] or [config.views]
+        steps = representative_steps(config.views)
         histories = {s: np.mean([np.asarray(r.methods[method].histories[s - 1])
                                  for r in results], axis=0) for s in steps}
         path = out_dir / f"convergence_{method}.png"
@@ -114,8 +112,8 @@ def _revealed_target_figure(path: Path, result: RunResult, forest: Forest,
     nadir_camera = min(result.initial,
                        key=lambda c: float(np.linalg.norm(np.subtract(c.position_m[:2],
                                                                       centre[:2]))))
-    scene = forest.scene_with_targets()
-    ids = forest.face_target_ids()
+    # Only this target in the scene, as detection counts it (another could hide it otherwise).
+    scene, ids = forest.scene_with_target(target)
     plt = _pyplot()
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.4))
     renders = {}
@@ -137,6 +135,8 @@ def _revealed_target_figure(path: Path, result: RunResult, forest: Forest,
     # The planned view again, cropped around the target so that its red pixels show.
     image = renders[planned_camera.name]
     rows, cols = np.nonzero(image.target_ids == target)
+    if rows.size == 0:  # not expected: detection found its pixels in this very render
+        rows, cols = np.array([image.rgb.shape[0] // 2]), np.array([image.rgb.shape[1] // 2])
     half = max(20, int(max(np.ptp(rows), np.ptp(cols))))
     r0, c0 = max(0, rows.mean().astype(int) - half), max(0, cols.mean().astype(int) - half)
     axes[2].imshow(image.rgb[r0:r0 + 2 * half, c0:c0 + 2 * half], interpolation="nearest")

@@ -254,14 +254,15 @@ def run_study(config: StudyConfig, jobs: int | None = None, scheduler: str | Non
                 delayed(run_once)(config, run, 1) for run in todo), on_run)
     workers = default_thread_count() if jobs is None else max(1, int(jobs))
     if workers == 1 or len(todo) == 1:
-        threads = default_thread_count() if jobs is None else 1
+        # One run at a time: it may use the cores for its candidate batches.
+        threads = min(workers, default_thread_count())
         results = []
         for run in todo:
             result = run_once(config, run, threads)
             if on_run is not None:
                 on_run(result)
             results.append(result)
-        return results
+        return sorted(results, key=lambda r: r.run)
     parallel = Parallel(n_jobs=min(workers, len(todo)), return_as="generator_unordered")
     return _collect(parallel(delayed(run_once)(config, run, 1) for run in todo), on_run)
 
