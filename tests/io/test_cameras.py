@@ -402,14 +402,19 @@ BAD_JSON = [
 ]
 
 
-@pytest.mark.parametrize(("content", "field"), [case[1:] for case in BAD_JSON],
-                         ids=[case[0] for case in BAD_JSON])
-def test_bad_json_is_an_input_error_naming_file_and_field(tmp_path, content, field):
-    path = tmp_path / "cams.json"
+def write_content(path, content):
+    """Write a test case's content, text (UTF-8) or bytes, and return the path."""
     if isinstance(content, str):
         path.write_text(content, encoding="utf-8")
     else:
         path.write_bytes(content)
+    return path
+
+
+@pytest.mark.parametrize(("content", "field"), [case[1:] for case in BAD_JSON],
+                         ids=[case[0] for case in BAD_JSON])
+def test_bad_json_is_an_input_error_naming_file_and_field(tmp_path, content, field):
+    path = write_content(tmp_path / "cams.json", content)
     with pytest.raises(InputError) as info:
         read_camera_file(path)
     error = info.value
@@ -478,11 +483,7 @@ BAD_CSV = [
 @pytest.mark.parametrize(("content", "field"), [case[1:] for case in BAD_CSV],
                          ids=[case[0] for case in BAD_CSV])
 def test_bad_csv_is_an_input_error_naming_file_and_field(tmp_path, content, field):
-    path = tmp_path / "poses.csv"
-    if isinstance(content, str):
-        path.write_text(content, encoding="utf-8")
-    else:
-        path.write_bytes(content)
+    path = write_content(tmp_path / "poses.csv", content)
     with pytest.raises(InputError) as info:
         read_camera_file(path, intrinsics=Intrinsics(640, 480, 500.0))
     error = info.value
