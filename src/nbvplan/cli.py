@@ -7,19 +7,31 @@ is one line on stderr naming the file (or option) and the field, and exit code 2
 
 from __future__ import annotations
 
-import functools
 import math
 import sys
-from collections.abc import Callable
-from enum import StrEnum
 from pathlib import Path
 
 import numpy as np
 import typer
-from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from nbvplan.cli_common import (
+    CAMERA_MODEL_OPTION,
+    CAMERAS_HELP,
+    EXACT_OPTION,
+    MESH_HELP,
+    Fitness,
+    Roi,
+    check_positive,
+    check_seed,
+    console,
+    handles_input_errors,
+    out_console,
+    parse_camera_model,
+    parse_numbers,
+    progress_bars,
+    summary_table,
+)
 from nbvplan.errors import InputError
 from nbvplan.io.atomic import ensure_writable_dir
 
@@ -29,93 +41,6 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     add_completion=False,
 )
-console = Console(stderr=True)
-out_console = Console()
-
-
-class Fitness(StrEnum):
-    visibility = "visibility"
-    geometry = "geometry"
-
-
-class Roi(StrEnum):
-    all = "all"
-    ground = "ground"
-
-
-def handles_input_errors(command: Callable) -> Callable:
-    """Turn our input errors into one line and exit 2, and Ctrl-C into a clean stop."""
-
-    @functools.wraps(command)
-    def wrapper(*args, **kwargs):
-        try:
-            return command(*args, **kwargs)
-        except InputError as error:
-            console.print(f"[bold red]error:[/] {error}", highlight=False, soft_wrap=True)
-            raise typer.Exit(2) from None
-        except KeyboardInterrupt:
-            console.print("[yellow]interrupted:[/] nothing was written for the unfinished step")
-            raise typer.Exit(130) from None
-
-    return wrapper
-
-
-def parse_numbers(text: str | None, count: int, option: str) -> tuple[float, ...] | None:
-    """``"a,b,c"`` -> floats, checked for count and finiteness; None stays None."""
-    if text is None:
-        return None
-    parts = [p.strip() for p in text.split(",")]
-    try:
-        values = tuple(float(p) for p in parts)
-    except ValueError:
-        raise InputError(option, "", f"expected {count} comma-separated numbers, "
-                         f"got {text!r}") from None
-    if len(values) != count:
-        raise InputError(option, "", f"expected {count} comma-separated numbers, "
-                         f"got {len(values)}")
-    if not all(math.isfinite(v) for v in values):
-        raise InputError(option, "", f"numbers must be finite, got {text!r}")
-    return values
-
-
-def check_positive(value: int, option: str, minimum: int = 1) -> None:
-    if value < minimum:
-        raise InputError(option, "", f"must be >= {minimum}, got {value}")
-
-
-def progress_bars() -> Progress:
-    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TextColumn("{task.fields[info]}"), TimeElapsedColumn(), console=console)
-
-
-def summary_table(plan, title: str) -> Table:
-    table = Table(title=title)
-    for column in ("step", "name", "x (m)", "y (m)", "z (m)", "pitch", "yaw", "fitness",
-                   "seen", "new"):
-        table.add_column(column, justify="right")
-    for view in plan.views:
-        c = view.camera
-        table.add_row(str(view.step), c.name, *(f"{v:.1f}" for v in c.position_m),
-                      f"{c.pitch_deg:.1f}", f"{c.yaw_deg:.1f}", f"{view.fitness:.4g}",
-                      str(view.n_seen), str(view.n_newly_seen))
-    return table
-
-
-def parse_camera_model(text: str | None):
-    """``"W,H,HFOV"`` -> Intrinsics for pose CSVs (which carry no intrinsics); None stays None."""
-    from nbvplan.camera import Intrinsics
-
-    values = parse_numbers(text, 3, "--camera-model")
-    if values is None:
-        return None
-    width, height, hfov = values
-    if width != int(width) or height != int(height):
-        raise InputError("--camera-model", "", "width and height must be whole pixels")
-    try:
-        return Intrinsics.from_hfov(int(width), int(height), hfov)
-    except InputError as error:
-        raise InputError("--camera-model", error.field, error.message) from None
-
 
 def load_inputs(mesh: Path, cameras: Path, camera_model: str | None = None):
     """Mesh and camera file, validated (both raise InputError naming the file)."""
@@ -131,17 +56,6 @@ def load_inputs(mesh: Path, cameras: Path, camera_model: str | None = None):
 def placed_records(camera_file):
     """The records of cameras already flown or planned (candidates are not placed)."""
     return [r for r in camera_file.cameras if r.role in ("initial", "planned")]
-
-
-EXACT_OPTION = typer.Option(
-    False, "--exact", help="Score every candidate with exact ray queries (the reference path; "
-    "slower). By default candidates above the mesh are scored from a per-scene sky table and "
-    "the best few re-scored exactly.")
-CAMERA_MODEL_OPTION = typer.Option(
-    None, "--camera-model", help="WIDTH_PX,HEIGHT_PX,HFOV_DEG of the camera, needed when "
-    "--cameras is a pose CSV (name,x,y,z,pitch_deg,yaw_deg).")
-MESH_HELP = "Scene mesh (PLY, OBJ, STL or GLB), metres, the same frame as the cameras."
-CAMERAS_HELP = "Camera file (JSON, see README) or pose CSV with the cameras already placed."
 
 
 @app.command()
@@ -416,11 +330,6 @@ def forest(
                       f"{len(generated.targets)} targets; wrote "
                       f"{', '.join(p.name for p in written)}, cameras.json, top.png, oblique.png "
                       f"in {out_dir}")
-
-
-def check_seed(seed: int) -> None:
-    if seed < 0:
-        raise InputError("--seed", "", f"must be >= 0, got {seed}")
 
 
 def _with_option_names(build):
