@@ -124,3 +124,25 @@ def test_sky_kernel_equals_the_numpy_estimate(toy_scene, kind):
         visible, weights = vis.estimated_visible(cam, sky)
         expected = state.fitness(kind, cam, visible, weights)
         assert state.sky_fitness(kind, cam, vis, sky) == pytest.approx(expected, rel=1e-9)
+
+
+@pytest.mark.parametrize("kind", ["visibility", "geometry"])
+def test_batch_sky_kernel_equals_one_camera_at_a_time(toy_scene, kind):
+    from nbvplan.camera import rotation_cam_from_world
+    from nbvplan.visibility import VertexVisibility
+
+    rng = np.random.default_rng(6)
+    vis = VertexVisibility(toy_scene, np.arange(0, toy_scene.n_vertices, 3))
+    sky = vis.sky_table(grid=12)
+    k = Intrinsics.from_hfov(160, 120, 70.0)
+    state = CoverageState(vis.points_w)
+    for _ in range(2):
+        cam = Camera(rng.uniform([0, 0, 10], [20, 20, 25]), -90, 0, k)
+        state.add_view(cam, vis.visible(cam))
+    genes = np.column_stack([rng.uniform([-5, -5, 8], [25, 25, 25], size=(12, 3)),
+                             rng.uniform(-90, -20, 12), rng.uniform(-180, 180, 12)])
+    rotations = rotation_cam_from_world(np.radians(genes[:, 3]), np.radians(genes[:, 4]))
+    batch = state.sky_fitness_poses(kind, genes[:, :3], rotations, k, vis, sky)
+    one_by_one = [state.sky_fitness(kind, Camera(g[:3], g[3], g[4], k), vis, sky) for g in genes]
+    np.testing.assert_allclose(batch, one_by_one, rtol=1e-12)
+    assert len(set(np.round(batch, 6))) > 6  # the poses differ, and so do their scores

@@ -15,6 +15,7 @@ from nbvplan.planner import (
     plan_views,
     roi_vertex_ids,
     select_views,
+    stratified_sample,
     view_counts,
 )
 from nbvplan.scene import Scene
@@ -143,3 +144,67 @@ def test_pose_box_reaching_into_the_mesh_falls_back_to_exact(toy_scene, intrinsi
     plan = plan_views(toy_scene, nadir_grid, intrinsics, 1, bounds, np.random.default_rng(0),
                       PlannerConfig(evolution=FAST))
     assert plan.search == "exact"
+
+
+def test_stratified_sample_is_even_over_space_and_deterministic():
+    scene = Scene.from_arrays(*grid_plane(0, 0, 40, 40, 0.5))  # 81 x 81 vertices
+    vis = VertexVisibility(scene)
+    sample = stratified_sample(vis, 1000)
+    assert len(sample) == len(np.unique(sample)) == 1000
+    np.testing.assert_array_equal(sample, stratified_sample(VertexVisibility(scene), 1000))
+    # Each 10 m x 10 m block holds 1/16 of the plane, and about 1/16 of the sample.
+    points = scene.vertices_m[sample]
+    blocks = np.floor(np.minimum(points[:, :2], 39.99) / 10.0).astype(int)
+    counts = np.bincount(blocks[:, 0] * 4 + blocks[:, 1], minlength=16)
+    assert counts.min() >= 0.75 * 1000 / 16 and counts.max() <= 1.25 * 1000 / 16
+    np.testing.assert_array_equal(stratified_sample(vis, 0), np.arange(vis.n_points))
+    np.testing.assert_array_equal(stratified_sample(vis, 10**6), np.arange(vis.n_points))
+
+
+@pytest.mark.parametrize("z_range", [None, (3.0, 12.0)], ids=["sky-table", "rays"])
+@pytest.mark.parametrize("fitness", ["visibility", "geometry"])
+def test_sampled_search_estimates_the_exact_fitness(toy_scene, intrinsics, nadir_grid, fitness,
+                                                    z_range):
+    from nbvplan.planner import _SampledScorer
+
+    config = PlannerConfig(fitness=fitness, search_vertices=200)
+    bounds = default_bounds(toy_scene, z_range_m=z_range)
+    state = _GreedyState(toy_scene, nadir_grid, config, "all")
+    scorer = _SampledScorer(state, use_sky=z_range is None)
+    assert scorer.search == ("sky-table" if z_range is None else "rays")
+    assert len(scorer.sample) == 200 and scorer.scale == pytest.approx(state.visibility.n_points
+                                                                       / 200)
+    rng = np.random.default_rng(8)
+    genes = np.column_stack([rng.uniform([0, 0, bounds.z_m[0]], [20, 20, bounds.z_m[1]],
+                                         size=(30, 3)),
+                             rng.uniform(-90, -30, 30), rng.uniform(0, 360, 30)])
+    cameras = [Camera(g[:3], g[3], g[4], intrinsics) for g in genes]
+    estimated = scorer.scores(genes, intrinsics)
+    exact = state.score_poses(cameras)
+    baseline = state.coverage.baseline(fitness)
+    gains_estimated, gains_exact = estimated - baseline, exact - baseline
+    # A sample of 40 % of the vertices ranks candidates as the exact sum does, on its scale.
+    assert np.corrcoef(gains_estimated, gains_exact)[0, 1] > 0.95
+    assert gains_estimated.sum() / gains_exact.sum() == pytest.approx(1.0, abs=0.1)
+
+
+@pytest.mark.parametrize("z_range", [None, (3.0, 12.0)], ids=["sky-table", "rays"])
+def test_sampled_plan_reports_exact_fitness_and_stays_close_to_the_exact_plan(
+        toy_scene, intrinsics, nadir_grid, z_range):
+    bounds = default_bounds(toy_scene, z_range_m=z_range)
+    config = PlannerConfig(search_vertices=150, evolution=EvolutionConfig(population=30,
+                                                                          generations=8))
+    sampled = plan_views(toy_scene, nadir_grid, intrinsics, 3, bounds, np.random.default_rng(2),
+                         config)
+    exact = plan_views(toy_scene, nadir_grid, intrinsics, 3, bounds, np.random.default_rng(2),
+                       dataclasses.replace(config, exact=True))
+    assert sampled.search == ("sky-table" if z_range is None else "rays")
+    assert sampled.n_search_vertices == 150 and exact.n_search_vertices == exact.n_roi_vertices
+    assert exact.search == "exact"
+    check = _GreedyState(toy_scene, nadir_grid, dataclasses.replace(config, exact=True), "all")
+    for view in sampled.views:
+        seen = check.visibility.visible(view.camera)
+        assert view.fitness == pytest.approx(check.fitness(view.camera, seen), rel=1e-9)
+        check.place(view.step, view.camera, seen, view.fitness)
+    newly = [sum(v.n_newly_seen for v in p.views) for p in (sampled, exact)]
+    assert newly[0] >= 0.9 * newly[1]

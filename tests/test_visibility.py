@@ -122,10 +122,10 @@ def test_sky_table_rows_are_rays_to_the_bin_centres(toy_scene):
         # is blocked exactly when the table says the sky ray is.
         far = toy_scene.vertices_m[vertex] + 200.0 * directions[i, j]
         blocked = toy_scene.segments_occluded(far, toy_scene.vertices_m[vertex][None])[0]
-        assert sky.clear[vertex, i, j] == (not blocked)
+        assert sky.clear[sky.rows([vertex])[0], i, j] == (not blocked)
         # At a bin centre the bilinear lookup returns the bin itself.
         value = sky.clear_fraction(np.array([vertex]), directions[i, j][None])
-        assert value[0] == pytest.approx(float(sky.clear[vertex, i, j]))
+        assert value[0] == pytest.approx(float(sky.clear[sky.rows([vertex])[0], i, j]))
 
 
 def test_sky_estimate_agrees_with_exact_visibility(toy_scene, intrinsics):
@@ -154,6 +154,12 @@ def test_sky_table_is_cast_only_for_requested_vertices(toy_scene):
 
     scene = Scene.from_arrays(toy_scene.vertices_m, toy_scene.faces)
     table = VertexVisibility(scene, np.arange(10)).sky_table(grid=4)
-    assert table.done.sum() == 10
+    assert table.n_rows == 10 and table.clear.shape == (10, 4, 4)
+    first_rows = table.rows(np.arange(10)).copy()
     VertexVisibility(scene, np.arange(5, 20)).sky_table(grid=4)
-    assert table.done.sum() == 20
+    assert table.n_rows == 20
+    # Rows already cast keep their place; only the new vertices were added.
+    np.testing.assert_array_equal(table.rows(np.arange(10)), first_rows)
+    assert sorted(table.rows(np.arange(20))) == list(range(20))
+    with pytest.raises(ValueError, match="before it was cast"):
+        table.rows([25])

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from nbvplan.camera import Camera
+from nbvplan.camera import Camera, Intrinsics
 from nbvplan.errors import InputError
 
 FITNESS_KINDS = ("visibility", "geometry")
@@ -167,14 +167,18 @@ class CoverageState:
             return self.total_log_det + float(gained.sum())
         return self.total_log_det + float(gained @ weights)
 
-    def sky_fitness(self, kind: str, camera: Camera, visibility, sky) -> float:
+    def sky_fitness(self, kind: str, camera: Camera, visibility, sky,
+                    state_index: np.ndarray | None = None) -> float:
         """J_v or J_d of a candidate with visibility estimated from the sky table.
 
         Parameters
         ----------
-        visibility : the :class:`~nbvplan.visibility.VertexVisibility` whose subset this
-            state covers (same vertices, same order)
-        sky : its :class:`~nbvplan.visibility.SkyTable`, cast for these vertices
+        visibility : the :class:`~nbvplan.visibility.VertexVisibility` of the vertices to sum
+            over: this state's vertices in the same order, or a subset of them
+        sky : the scene's :class:`~nbvplan.visibility.SkyTable`, cast for those vertices
+        state_index : (K,) int64, for a subset: the index into this state of each of
+            ``visibility``'s vertices in its cell order; None when ``visibility`` covers this
+            state's vertices one to one
 
         One compiled pass (:func:`nbvplan.kernels.sky_fitness`) does the frustum test, the
         bilinear lookup and the weighted sum; it equals :meth:`fitness` with the weights of
@@ -187,14 +191,58 @@ class CoverageState:
         if kind not in FITNESS_KINDS:
             raise InputError("", "fitness", f"must be one of {', '.join(FITNESS_KINDS)}, "
                              f"got {kind!r}")
+        if state_index is None:
+            state_index = visibility.sorted_subset_index
         rows, normals = visibility.cull(camera)
-        total, _ = kernel(rows, visibility.sorted_points_w, visibility.sorted_subset_index,
-                          visibility.sorted_vertex_ids, camera.center_w, normals, MIN_DEPTH_M,
-                          sky.clear.reshape(-1), sky.grid,
+        total, _ = kernel(rows, visibility.sorted_points_w, state_index,
+                          sky.rows(visibility.sorted_vertex_ids), camera.center_w, normals,
+                          MIN_DEPTH_M, sky.clear.reshape(-1), sky.grid,
                           VISIBILITY if kind == "visibility" else GEOMETRY, self.alpha,
                           self.information, self.log_det, camera.rotation_cam_from_world,
                           camera.intrinsics.focal_px, self.prior.eps)
-        return total if kind == "visibility" else self.total_log_det + total
+        return total + self.baseline(kind)
+
+    def sky_fitness_poses(self, kind: str, centres_w: np.ndarray,
+                          rotations_cam_from_world: np.ndarray, intrinsics: Intrinsics,
+                          visibility, sky, state_index: np.ndarray | None = None
+                          ) -> np.ndarray:
+        """:meth:`sky_fitness` of many poses in one compiled call (no Camera objects).
+
+        Parameters
+        ----------
+        centres_w : (P, 3) float64 camera centres, metres, world frame
+        rotations_cam_from_world : (P, 3, 3) float64, as :func:`nbvplan.camera.
+            rotation_cam_from_world` gives them
+        intrinsics : shared by the poses
+        visibility, sky, state_index : as for :meth:`sky_fitness`
+
+        Returns
+        -------
+        (P,) float64, equal to :meth:`sky_fitness` of each pose.
+        """
+        from nbvplan.kernels import GEOMETRY, VISIBILITY, sky_fitness_batch
+        from nbvplan.visibility import MIN_DEPTH_M, frustum_normals
+
+        if kind not in FITNESS_KINDS:
+            raise InputError("", "fitness", f"must be one of {', '.join(FITNESS_KINDS)}, "
+                             f"got {kind!r}")
+        if state_index is None:
+            state_index = visibility.sorted_subset_index
+        centres = np.ascontiguousarray(centres_w, dtype=np.float64)
+        rotations = np.ascontiguousarray(rotations_cam_from_world, dtype=np.float64)
+        out = np.zeros(len(centres))
+        sky_fitness_batch(visibility.sorted_points_w, state_index,
+                          sky.rows(visibility.sorted_vertex_ids), centres,
+                          np.ascontiguousarray(frustum_normals(rotations, intrinsics)),
+                          rotations, MIN_DEPTH_M, sky.clear.reshape(-1), sky.grid,
+                          VISIBILITY if kind == "visibility" else GEOMETRY, self.alpha,
+                          self.information, self.log_det, intrinsics.focal_px, self.prior.eps,
+                          out)
+        return out + self.baseline(kind)
+
+    def baseline(self, kind: str) -> float:
+        """The fitness of a candidate that sees nothing: 0 for J_v, the placed views' J_d."""
+        return self.total_log_det if kind == "geometry" else 0.0
 
     def fitness(self, kind: str, camera: Camera, visible: np.ndarray,
                 weights: np.ndarray | None = None) -> float:

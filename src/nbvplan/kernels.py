@@ -23,7 +23,25 @@ GEOMETRY = 1
 
 
 @njit(cache=True, nogil=True, fastmath=False)
-def sky_fitness(rows, points, subset_index, vertex_ids, centre, normals, min_depth, clear,
+def sky_fitness_batch(points, subset_index, table_rows, centres, normals, rotations, min_depth,
+                      clear, grid, kind, alpha, information, log_det, focal, eps,
+                      out):  # pragma: no cover
+    """:func:`sky_fitness` of P candidates over every row, the sums written to ``out`` (P,).
+
+    ``centres`` (P, 3), ``normals`` (P, 5, 3) and ``rotations`` (P, 3, 3) describe the
+    candidates; the other arguments are those of :func:`sky_fitness`. Meant for a sample of a
+    few thousand vertices, where testing each against the frustum costs less than a cell cull
+    and one call per population spares the per-candidate Python work.
+    """
+    rows = np.arange(points.shape[0])
+    for p in range(centres.shape[0]):
+        out[p] = sky_fitness(rows, points, subset_index, table_rows, centres[p], normals[p],
+                             min_depth, clear, grid, kind, alpha, information, log_det,
+                             rotations[p], focal, eps)[0]
+
+
+@njit(cache=True, nogil=True, fastmath=False)
+def sky_fitness(rows, points, subset_index, table_rows, centre, normals, min_depth, clear,
                 grid, kind, alpha, information, log_det, rotation, focal, eps):  # pragma: no cover
     """Estimated J_v or J_d gain of one camera from the sky table.
 
@@ -32,7 +50,7 @@ def sky_fitness(rows, points, subset_index, vertex_ids, centre, normals, min_dep
     rows : (M,) int64 candidate rows (of the cell-ordered arrays) after the cell cull
     points : (K, 3) float64 cell-ordered vertex positions, metres
     subset_index : (K,) int64 cell-ordered row -> index into the fitness state
-    vertex_ids : (K,) int64 cell-ordered row -> mesh vertex id (row of the sky table)
+    table_rows : (K,) int64 cell-ordered row -> row of the sky table
     centre : (3,) camera centre; normals : (5, 3) inward frustum normals (row 0 forward)
     min_depth : near-plane distance along the forward axis, metres
     clear : (N * G * G,) bool flattened sky table; grid : G
@@ -80,7 +98,7 @@ def sky_fitness(rows, points, subset_index, vertex_ids, centre, normals, min_dep
         j0 = min(int(y), g - 2)
         fx = x - i0
         fy = y - j0
-        base = vertex_ids[row] * gg + i0 * g + j0
+        base = table_rows[row] * gg + i0 * g + j0
         low = clear[base] * (1.0 - fy) + clear[base + 1] * fy
         high = clear[base + g] * (1.0 - fy) + clear[base + g + 1] * fy
         weight = low * (1.0 - fx) + high * fx
@@ -121,6 +139,10 @@ def warm_up() -> None:
                         [0, -1.0, -1]])
     clear = np.ones(4, dtype=np.bool_)
     rotation = np.eye(3)
+    centre = np.array([0.0, 0.0, 10.0])
+    sky_fitness_batch(points, index, index, centre[None], normals[None], rotation[None], 1e-3,
+                      clear, 2, GEOMETRY, np.ones(1), np.zeros((1, 6)), np.zeros(1), 100.0, 1.0,
+                      np.zeros(1))
     rotation.setflags(write=False)  # as Camera.rotation_cam_from_world: one compiled signature
-    sky_fitness(rows, points, index, index, np.array([0.0, 0.0, 10.0]), normals, 1e-3, clear, 2,
+    sky_fitness(rows, points, index, index, centre, normals, 1e-3, clear, 2,
                 GEOMETRY, np.ones(1), np.zeros((1, 6)), np.zeros(1), rotation, 100.0, 1.0)

@@ -13,12 +13,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from nbvplan.camera import Camera, Intrinsics
+from nbvplan.camera import Camera, Intrinsics, rotation_cam_from_world
 from nbvplan.errors import InputError
 from nbvplan.fitness import FITNESS_KINDS, CoverageState, GeometryPrior, VisibilityWeights
 from nbvplan.optimize import EvolutionConfig, GenerationStats, SearchBounds, evolve
 from nbvplan.scene import DEFAULT_SEGMENT_EPSILON, FaceLabel, Scene
-from nbvplan.visibility import DEFAULT_SKY_GRID, SkyTable, VertexVisibility, single_threaded_blas
+from nbvplan.visibility import DEFAULT_SKY_GRID, VertexVisibility, single_threaded_blas
 
 ROI_KINDS = ("all", "ground")
 
@@ -30,6 +30,11 @@ DEFAULT_AREA_MARGIN_M = 15.0
 """Default growth of the mesh footprint on each side for the cameras' x, y bounds. Measured on
 the default forest (run 0 of the study, 20 views): J_v found 58 of 100 targets with cameras
 held over the 30 m area and 98 with 15 m of margin; ground-only J_v 69 and 99."""
+
+DEFAULT_SEARCH_VERTICES = 8192
+"""Vertices the default search scores each candidate on. The error of a sampled sum shrinks
+with the sample's size, not the mesh's, so one size serves meshes of 40 thousand and 2 million
+vertices; see benchmarks/plan_speed.py for what it costs and saves."""
 
 DEFAULT_CLEARANCE_M = 5.0
 """Default safe band: from this far above the highest point of the mesh ..."""
@@ -61,6 +66,10 @@ class PlannerConfig:
     """Direction bins per side of the sky table (G x G rays per vertex, once per scene)."""
     finalists: int = 8
     """How many of the search's best distinct candidates are re-scored exactly."""
+    search_vertices: int = DEFAULT_SEARCH_VERTICES
+    """Unless ``exact``: the search scores candidates on a spatially stratified sample of this
+    many vertices of the region of interest (its sum scaled up to the whole region), and
+    re-scores its finalists on every vertex. 0 = every vertex."""
 
     def __post_init__(self) -> None:
         if self.fitness not in FITNESS_KINDS:
@@ -68,7 +77,8 @@ class PlannerConfig:
                              f"must be one of {', '.join(FITNESS_KINDS)}, got {self.fitness!r}")
         if not (0.0 < self.segment_epsilon < 0.1):
             raise InputError("", "segment_epsilon", "must be in (0, 0.1)")
-        for name, low, high in (("finalists", 1, 10_000), ("sky_grid", 2, 256)):
+        for name, low, high in (("finalists", 1, 10_000), ("sky_grid", 2, 256),
+                                ("search_vertices", 0, 1 << 40)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
                 raise InputError("", name, f"must be an integer in {low}..{high}, got {value!r}")
@@ -112,8 +122,11 @@ class Plan:
     bounds: SearchBounds | None = None
     """The pose box of the evolutionary search (None for brute force)."""
     search: str = "exact"
-    """``exact`` (every candidate ray-cast) or ``sky-table`` (candidates scored by lookup,
-    finalists re-scored exactly)."""
+    """How the search scored candidates: ``exact`` (ray queries to every vertex of the region),
+    ``sky-table`` (lookups in the scene's sky table) or ``rays`` (ray queries); the last two
+    on ``n_search_vertices`` vertices, with the finalists re-scored exactly."""
+    n_search_vertices: int = 0
+    """How many vertices the search scored candidates on (``n_roi_vertices`` when exact)."""
 
     @property
     def cameras(self) -> list[Camera]:
@@ -167,6 +180,20 @@ def roi_vertex_ids(scene: Scene, roi: str = "all") -> np.ndarray:
     return np.flatnonzero(points[:, 2] <= lowest[inverse] + GROUND_BAND_M)
 
 
+def stratified_sample(visibility: VertexVisibility, size: int) -> np.ndarray:
+    """(n,) int64 sorted subset indices: ``size`` vertices spread evenly over space.
+
+    Every k-th vertex in the cell order of ``visibility`` (cells of ``CELL_SIZE_M``, ordered
+    by position), so each region keeps its share; deterministic. All vertices when ``size``
+    is 0 or not smaller than the subset.
+    """
+    n = visibility.n_points
+    if size == 0 or size >= n:
+        return np.arange(n)
+    rows = (np.arange(size) * (n / size)).astype(np.int64)
+    return np.sort(visibility.sorted_subset_index[rows])
+
+
 class _GreedyState:
     """The shared part of both planners: visibility of the ROI, the coverage state, the views."""
 
@@ -204,13 +231,69 @@ class _GreedyState:
         self.views.append(view)
         return view
 
-    def estimated_fitness(self, camera: Camera, sky: SkyTable) -> float:
-        return self.coverage.sky_fitness(self.config.fitness, camera, self.visibility, sky)
-
-    def plan(self, bounds: SearchBounds | None, search: str = "exact") -> Plan:
+    def plan(self, bounds: SearchBounds | None, search: str = "exact",
+             n_search_vertices: int | None = None) -> Plan:
         return Plan(initial=self.initial, views=tuple(self.views), fitness=self.config.fitness,
                     n_roi_vertices=self.visibility.n_points, initial_seen=self.initial_seen,
-                    bounds=bounds, search=search)
+                    bounds=bounds, search=search,
+                    n_search_vertices=(self.visibility.n_points if n_search_vertices is None
+                                       else n_search_vertices))
+
+
+class _SampledScorer:
+    """Scores candidates on a stratified sample of the ROI, by rays or by the sky table.
+
+    The estimate is the fitness of a candidate that sees nothing plus the sampled gain scaled
+    by ``n_roi / n_sample``, so it is on the scale of the exact fitness (the EA's history stays
+    comparable) while costing a fraction of it.
+    """
+
+    def __init__(self, state: _GreedyState, use_sky: bool):
+        config = state.config
+        self.state = state
+        full = state.visibility
+        self.sample = stratified_sample(full, config.search_vertices)
+        self.visibility = (full if len(self.sample) == full.n_points else
+                           VertexVisibility(full.scene, full.vertex_ids[self.sample],
+                                            config.segment_epsilon, config.n_threads))
+        self.scale = full.n_points / max(len(self.sample), 1)
+        # Index into the coverage state of each sampled vertex, in the sample's cell order.
+        self.state_index = self.sample[self.visibility.sorted_subset_index]
+        self.sky = self.visibility.sky_table(config.sky_grid) if use_sky else None
+        if self.sky is not None:
+            from nbvplan.kernels import warm_up
+
+            warm_up()  # compile before the threads start
+
+    @property
+    def search(self) -> str:
+        return "rays" if self.sky is None else "sky-table"
+
+    def scores(self, genes: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
+        """(P,) estimated fitness of the poses ``genes`` ((P, 5): x, y, z, pitch, yaw)."""
+        coverage, kind = self.state.coverage, self.state.config.fitness
+        baseline = coverage.baseline(kind)
+        genes = np.asarray(genes, dtype=np.float64)
+        if self.sky is None:
+            def estimate(camera: Camera) -> float:
+                seen = self.sample[self.visibility.visible(camera)]
+                return coverage.fitness(kind, camera, seen)
+
+            cameras = [Camera(g[:3], g[3], g[4], intrinsics) for g in genes]
+            raw = np.array(self.visibility.map_threads(cameras, estimate))
+        else:
+            rotations = rotation_cam_from_world(np.radians(genes[:, 3]), np.radians(genes[:, 4]))
+
+            def estimate_chunk(part: slice) -> np.ndarray:
+                return coverage.sky_fitness_poses(kind, genes[part, :3], rotations[part],
+                                                  intrinsics, self.visibility, self.sky,
+                                                  self.state_index)
+
+            # One compiled call per thread; the kernel releases the GIL.
+            bounds = np.linspace(0, len(genes), self.visibility.n_threads + 1).astype(int)
+            parts = [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a]
+            raw = np.concatenate(self.visibility.map_threads(parts, estimate_chunk))
+        return baseline + self.scale * (raw - baseline)
 
 
 def _check_views(n_views: int) -> None:
@@ -244,12 +327,10 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
     config = config or PlannerConfig()
     state = _GreedyState(scene, initial, config, roi)
     # The sky table answers only for cameras above every face (see SkyTable).
-    use_sky = not config.exact and bounds.z_m[0] > scene.bounds_m[1, 2]
-    sky = state.visibility.sky_table(config.sky_grid) if use_sky else None
-    if sky is not None:
-        from nbvplan.kernels import warm_up
-
-        warm_up()  # compile before the threads start
+    use_sky = bounds.z_m[0] > scene.bounds_m[1, 2]
+    samples = 0 < config.search_vertices < state.visibility.n_points
+    # Rays to every vertex are the exact search itself: nothing to estimate, nothing to re-score.
+    scorer = None if config.exact or not (use_sky or samples) else _SampledScorer(state, use_sky)
 
     def cameras_of(genes: np.ndarray) -> list[Camera]:
         return [Camera(g[:3], g[3], g[4], intrinsics) for g in genes]
@@ -257,9 +338,8 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
     def exact_objective(genes: np.ndarray) -> np.ndarray:
         return state.score_poses(cameras_of(genes))
 
-    def sky_objective(genes: np.ndarray) -> np.ndarray:
-        return np.array(state.visibility.map_cameras(
-            cameras_of(genes), lambda camera: state.estimated_fitness(camera, sky)))
+    def estimated_objective(genes: np.ndarray) -> np.ndarray:
+        return scorer.scores(genes, intrinsics)
 
     for step in range(first_step, first_step + n_views):
         def report(stats: GenerationStats, step=step) -> None:
@@ -267,11 +347,11 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
                 on_generation(step, stats)
 
         with single_threaded_blas():
-            if sky is None:
+            if scorer is None:
                 result = evolve(exact_objective, bounds, config.evolution, rng, report)
                 genes, fitness = result.genes, result.fitness
             else:
-                result = evolve(sky_objective, bounds, config.evolution, rng, report,
+                result = evolve(estimated_objective, bounds, config.evolution, rng, report,
                                 keep=config.finalists)
                 finalists = np.array([g for g, _ in result.finalists])
                 exact = exact_objective(finalists)
@@ -287,7 +367,9 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
                            n_evaluations=result.n_evaluations)
         if on_view is not None:
             on_view(view)
-    return state.plan(bounds, "exact" if sky is None else "sky-table")
+    if scorer is None:
+        return state.plan(bounds)
+    return state.plan(bounds, scorer.search, len(scorer.sample))
 
 
 def select_views(scene: Scene, initial: Sequence[Camera], candidates: Sequence[Camera],
@@ -335,4 +417,5 @@ def coverage_shares(counts: np.ndarray) -> dict[str, float]:
 
 
 __all__ = ["Plan", "PlannedView", "PlannerConfig", "ROI_KINDS", "coverage_shares",
-           "default_bounds", "plan_views", "roi_vertex_ids", "select_views", "view_counts"]
+           "default_bounds", "plan_views", "roi_vertex_ids", "select_views",
+           "stratified_sample", "view_counts"]

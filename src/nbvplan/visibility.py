@@ -166,7 +166,7 @@ class VertexVisibility:
 
     def visible_batch(self, cameras: Sequence[Camera]) -> list[np.ndarray]:
         """:meth:`visible` for each camera, threads over cameras; same order as ``cameras``."""
-        return self.map_cameras(cameras, self.visible)
+        return self.map_threads(cameras, self.visible)
 
     def map_visible(self, cameras: Sequence[Camera],
                     function: Callable[[Camera, np.ndarray], T]) -> list[T]:
@@ -175,16 +175,17 @@ class VertexVisibility:
         Scoring inside the worker threads parallelises the fitness as well as the ray queries;
         ``function`` must only read shared state.
         """
-        return self.map_cameras(cameras, lambda camera: function(camera, self.visible(camera)))
+        return self.map_threads(cameras, lambda camera: function(camera, self.visible(camera)))
 
-    def map_cameras(self, cameras: Sequence[Camera], work: Callable[[Camera], T]) -> list[T]:
-        """``work(camera)`` for each camera on this object's threads, BLAS on one thread."""
-        cameras = list(cameras)
+    def map_threads(self, items: Sequence, work: Callable[[object], T]) -> list[T]:
+        """``work(item)`` for each item (cameras, chunks of poses) on this object's threads,
+        BLAS on one thread; results in the order of ``items``."""
+        items = list(items)
         with single_threaded_blas():
-            if self.n_threads == 1 or len(cameras) < 2:
-                return [work(camera) for camera in cameras]
-            with ThreadPoolExecutor(max_workers=min(self.n_threads, len(cameras))) as pool:
-                return list(pool.map(work, cameras))
+            if self.n_threads == 1 or len(items) < 2:
+                return [work(item) for item in items]
+            with ThreadPoolExecutor(max_workers=min(self.n_threads, len(items))) as pool:
+                return list(pool.map(work, items))
 
     def sky_table(self, grid: int = DEFAULT_SKY_GRID) -> SkyTable:
         """The scene's sky table with rows for at least these vertices (built on demand, kept
@@ -205,19 +206,31 @@ class VertexVisibility:
 
 
 def _frustum_normals(camera: Camera) -> np.ndarray:
-    """(5, 3) world-frame normals of the image frustum, facing inwards.
+    """(5, 3) world-frame normals of the camera's image frustum, facing inwards (see
+    :func:`frustum_normals`)."""
+    return frustum_normals(camera.rotation_cam_from_world, camera.intrinsics)
+
+
+def frustum_normals(rotations_cam_from_world: np.ndarray, intrinsics) -> np.ndarray:
+    """(..., 5, 3) world-frame normals of image frustums, facing inwards.
+
+    Parameters
+    ----------
+    rotations_cam_from_world : (..., 3, 3) float64, rows = right, down, forward in the world
+    intrinsics : the :class:`~nbvplan.camera.Intrinsics` shared by the cameras
 
     Row 0 is the viewing direction (the near plane); rows 1-4 bound u >= 0, v >= 0, u < W and
     v < H: a point p is inside when (p - centre) . n >= 0 (> 0 for the far sides and the near
     plane's MIN_DEPTH_M).
     """
-    right, down, forward = camera.rotation_cam_from_world
-    k = camera.intrinsics
+    rotations = np.asarray(rotations_cam_from_world, dtype=np.float64)
+    right, down, forward = rotations[..., 0, :], rotations[..., 1, :], rotations[..., 2, :]
+    k = intrinsics
     return np.stack([forward,
                      k.focal_px * right + k.cx_px * forward,
                      k.focal_px * down + k.cy_px * forward,
                      -k.focal_px * right + (k.width_px - k.cx_px) * forward,
-                     -k.focal_px * down + (k.height_px - k.cy_px) * forward])
+                     -k.focal_px * down + (k.height_px - k.cy_px) * forward], axis=-2)
 
 
 class _CellIndex:
@@ -287,7 +300,9 @@ class SkyTable:
     hemisphere; a lookup interpolates bilinearly between the 4 nearest bin centres, so it
     returns the estimated probability that the vertex is visible, not a yes/no.
 
-    Rows are mesh vertex ids; they are cast on demand by :meth:`ensure`.
+    Rows are cast on demand by :meth:`ensure`, for the vertices a search asks about only, and
+    stored compactly: a 2-million-vertex mesh whose search looks at 8,192 of them holds 8,192
+    rows (8 MB at G = 32), not 2 million.
     """
 
     def __init__(self, scene: Scene, grid: int = DEFAULT_SKY_GRID):
@@ -295,11 +310,17 @@ class SkyTable:
             raise InputError("", "sky_grid", f"must be an integer in 2..256, got {grid!r}")
         self.scene = scene
         self.grid = grid
-        self.clear = np.zeros((scene.n_vertices, grid, grid), dtype=bool)
-        """(N, G, G) bool: True where the ray from vertex n to bin (i, j)'s centre is clear."""
-        self.done = np.zeros(scene.n_vertices, dtype=bool)
-        """(N,) bool: rows already cast."""
+        self.row_of_vertex = np.full(scene.n_vertices, -1, dtype=np.int64)
+        """(N,) int64: the table row of each mesh vertex, -1 where not cast yet."""
+        self.clear = np.zeros((0, grid, grid), dtype=bool)
+        """(R, G, G) bool: True where the ray from row r's vertex to bin (i, j)'s centre is
+        clear."""
         self._lock = threading.Lock()
+
+    @property
+    def n_rows(self) -> int:
+        """How many vertices have been cast."""
+        return len(self.clear)
 
     @staticmethod
     def bin_directions(grid: int) -> np.ndarray:
@@ -312,39 +333,50 @@ class SkyTable:
         return d / np.linalg.norm(d, axis=-1, keepdims=True)
 
     def ensure(self, vertex_ids: np.ndarray, n_threads: int | None = None,
-               chunk: int = 2048) -> None:
+               chunk: int = 256) -> None:
         """Cast the G x G rays of every listed vertex not cast yet (threads over chunks)."""
         with self._lock:
             todo = np.unique(np.asarray(vertex_ids, dtype=np.int64))
-            todo = todo[~self.done[todo]]
+            todo = todo[self.row_of_vertex[todo] < 0]
             if len(todo) == 0:
                 return
             directions = self.bin_directions(self.grid).reshape(-1, 3)
             points = self.scene.vertices_m
-            flat = self.clear.reshape(len(self.clear), -1)
+            first = self.n_rows
+            fresh = np.zeros((len(todo), self.grid * self.grid), dtype=bool)
 
             def work(start: int) -> None:
                 ids = todo[start:start + chunk]
                 origins = points[ids][:, None, :] + SKY_RAY_START_M * directions[None]
                 faces, _ = self.scene.cast_rays(origins.reshape(-1, 3),
                                                 np.tile(directions, (len(ids), 1)))
-                flat[ids] = (faces < 0).reshape(len(ids), -1)
+                fresh[start:start + len(ids)] = (faces < 0).reshape(len(ids), -1)
 
             threads = default_thread_count() if n_threads is None else max(1, n_threads)
             with single_threaded_blas(), ThreadPoolExecutor(max_workers=threads) as pool:
                 list(pool.map(work, range(0, len(todo), chunk)))
-            self.done[todo] = True
+            self.clear = np.concatenate(
+                [self.clear, fresh.reshape(len(todo), self.grid, self.grid)])
+            self.row_of_vertex[todo] = np.arange(first, first + len(todo))
 
-    def clear_fraction(self, rows: np.ndarray, directions: np.ndarray) -> np.ndarray:
-        """Bilinear estimate in [0, 1] that each row's vertex sees along its direction.
+    def rows(self, vertex_ids: np.ndarray) -> np.ndarray:
+        """(M,) int64 table rows of mesh vertices that have been cast."""
+        rows = self.row_of_vertex[np.asarray(vertex_ids, dtype=np.int64)]
+        if len(rows) and rows.min() < 0:
+            raise ValueError("sky table: a vertex was looked up before it was cast")
+        return rows
+
+    def clear_fraction(self, vertex_ids: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """Bilinear estimate in [0, 1] that each vertex sees along its direction.
 
         Parameters
         ----------
-        rows : (M,) vertex ids (rows of the table, already cast)
+        vertex_ids : (M,) mesh vertex ids, already cast
         directions : (M, 3) vectors from the vertex towards the camera, z > 0 (any length)
         """
-        if len(rows) == 0:
+        if len(vertex_ids) == 0:
             return np.zeros(0)
+        rows = self.rows(vertex_ids)
         g = self.grid
         l1 = np.abs(directions).sum(axis=1)
         px, py = directions[:, 0] / l1, directions[:, 1] / l1
@@ -354,7 +386,7 @@ class SkyTable:
         i0 = np.minimum(x.astype(np.int64), g - 2)
         j0 = np.minimum(y.astype(np.int64), g - 2)
         fx, fy = x - i0, y - j0
-        # Flat indices into the (N * G * G) table: one take per corner, no 3-D fancy indexing.
+        # Flat indices into the (R * G * G) table: one take per corner, no 3-D fancy indexing.
         flat = self.clear.reshape(-1)
         base = rows * (g * g) + i0 * g + j0
         low = flat.take(base) * (1 - fy) + flat.take(base + 1) * fy

@@ -53,7 +53,8 @@ class StudyConfig:
     evolution: EvolutionConfig = field(default_factory=EvolutionConfig)
     """Search settings of the planned methods."""
     exact: bool = False
-    """Plan with the exact search (every candidate ray-cast) instead of the sky table."""
+    """Plan with the exact search (rays to every vertex for every candidate) instead of the
+    default sampled search."""
     nadir_altitude_m: float = DEFAULT_NADIR_ALTITUDE_M
     """Altitude of the initial grid and of the nadir and oblique baselines, above ground."""
     pitch_range_deg: tuple[float, float] = (-90.0, -20.0)
