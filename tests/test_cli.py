@@ -177,7 +177,8 @@ def test_existing_outputs_survive_a_failed_run(inputs, tmp_path):
     bad = _bad_camera_file(tmp_path, BAD_CAMERAS["pitch 400"][0])
     assert run("plan", mesh, "--cameras", bad, "--views", 1, "--out", out).exit_code == 2
     assert (out / "plan.json").read_bytes() == before
-    assert sorted(p.name for p in out.iterdir()) == ["convergence.png", "plan.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["checkpoint.json", "convergence.png",
+                                                     "plan.json"]
 
 
 def test_pose_csv_needs_and_takes_a_camera_model(inputs, tmp_path):

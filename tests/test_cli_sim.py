@@ -79,6 +79,24 @@ def test_simulate_writes_results_summary_and_figures(tmp_path):
                    "alpha.png", "example_scene.png"):
         assert (out / figure).stat().st_size > 5000, figure
 
+    # As if stopped after run 0: --resume runs only run 1 and ends with the same numbers.
+    def measured(runs):
+        return [{k: v for k, v in r.items() if k != "seconds"} | {"methods": {
+            name: {k: v for k, v in m.items() if k != "seconds"}
+            for name, m in r["methods"].items()}} for r in runs]
+
+    cut = dict(data, runs=data["runs"][:1], complete=False)
+    (out / "results.json").write_text(json.dumps(cut))
+    args = ["simulate", "--runs", 2, "--views", 2, "--fitness", "visibility,random",
+            "--population", 6, "--generations", 1, "--jobs", 2, "--exact", "--out", out]
+    resumed = run(*args, "--resume")
+    assert resumed.exit_code == 0, resumed.output
+    again = json.loads((out / "results.json").read_text())
+    assert again["complete"] and measured(again["runs"]) == measured(data["runs"])
+    assert again["runs"][0]["seconds"] == data["runs"][0]["seconds"]  # run 0 was not redone
+    other = run(*args[:-3], "--out", out, "--resume")  # without --exact: another study
+    assert other.exit_code == 2 and "other options" in other.output
+
 
 @pytest.mark.parametrize(("args", "needle"), [
     (["--fitness", "visibility,teleport"], "teleport"),

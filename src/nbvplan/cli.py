@@ -7,6 +7,7 @@ is one line on stderr naming the file (or option) and the field, and exit code 2
 
 from __future__ import annotations
 
+import importlib
 import math
 import sys
 from pathlib import Path
@@ -20,6 +21,7 @@ from nbvplan.cli_common import (
     CAMERAS_HELP,
     EXACT_OPTION,
     MESH_HELP,
+    RESUME_OPTION,
     Fitness,
     Roi,
     check_positive,
@@ -82,12 +84,18 @@ def plan(
                             "ground (where people lie)."),
     threads: int = typer.Option(None, "--threads", help="Threads (default: all cores)."),
     exact: bool = EXACT_OPTION,
+    resume: bool = RESUME_OPTION,
     seed: int = typer.Option(0, "--seed", help="Random seed; the same seed gives the same plan."),
 ) -> None:
     """Plan next best views with the evolutionary search.
 
-    Example: nbvplan plan scene.ply --cameras cameras.json --views 20 --out plan/
+    Writes plan.json (and checkpoint.json) after every view, so an interrupted run keeps what
+    it planned and goes on with --resume. Example:
+    nbvplan plan scene.ply --cameras cameras.json --views 20 --out plan/
     """
+    from nbvplan.io.cameras import write_camera_file
+    from nbvplan.io.checkpoint import input_fingerprint, rng_state, write_checkpoint
+    from nbvplan.io.plan_file import plan_camera_file
     from nbvplan.optimize import EvolutionConfig, SearchBounds
     from nbvplan.planner import PlannerConfig, default_bounds, plan_views
 
@@ -108,6 +116,11 @@ def plan(
     config = PlannerConfig(fitness=fitness.value, n_threads=threads, exact=exact,
                            evolution=EvolutionConfig(population=population,
                                                      generations=generations))
+    fingerprint = input_fingerprint("plan", [mesh, cameras], {
+        "views": views, "fitness": fitness.value, "area": area_m, "margin": margin,
+        "z_range": z_m, "pitch_range": pitch, "population": population,
+        "generations": generations, "roi": roi.value, "exact": exact, "seed": seed,
+        "camera_model": camera_model})
     scene, camera_file = load_inputs(mesh, cameras, camera_model)
     out_dir = ensure_writable_dir(out)
     placed = placed_records(camera_file)
@@ -115,6 +128,16 @@ def plan(
     first_step = 1 + max((r.step or 0 for r in placed if r.role == "planned"), default=0)
     names = free_view_names({r.camera.name for r in camera_file.cameras}, first_step, views)
     rng = np.random.default_rng(seed)
+    done = resume_views(out_dir, "plan", fingerprint, rng, names) if resume else []
+    finished = list(done)
+
+    def save_progress(view) -> None:
+        finished.append(view)
+        write_camera_file(out_dir / "plan.json", plan_camera_file(
+            finished, camera_file.intrinsics, placed, camera_file.origin))
+        write_checkpoint(out_dir, "plan", fingerprint,
+                         {"views": [v.camera.name for v in finished], "rng": rng_state(rng)},
+                         complete=len(finished) == views)
 
     with progress_bars() as progress:
         view_task = progress.add_task("views", total=views, info="")
@@ -126,12 +149,14 @@ def plan(
             progress.update(gen_task, advance=1, info=f"max {stats.max_fitness:.4g}")
 
         def on_view(view) -> None:
+            save_progress(view)
             progress.update(view_task, advance=1, info=f"last fitness {view.fitness:.4g}")
 
+        progress.update(view_task, advance=len(done))
         result = plan_views(scene, [r.camera for r in placed], camera_file.intrinsics, views,
                             bounds, rng, config, roi=roi.value, on_view=on_view,
                             on_generation=on_generation, first_step=first_step,
-                            view_names=names)
+                            view_names=names, done=done)
 
     write_plan_outputs(out_dir, result, camera_file, placed)
     out_console.print(summary_table(result, f"{views} views, {fitness.value} fitness"))
@@ -154,13 +179,40 @@ def free_view_names(taken: set[str], first_step: int, views: int) -> list[str]:
     return names
 
 
+def resume_views(out_dir: Path, command: str, fingerprint: str, rng, names: list[str]):
+    """The views an interrupted run in ``out_dir`` finished, with ``rng`` put back into the
+    state it had after the last of them (``rng`` None: brute force draws nothing)."""
+    from nbvplan.io.cameras import read_camera_file
+    from nbvplan.io.checkpoint import CHECKPOINT_NAME, read_checkpoint, restore_rng
+    from nbvplan.io.plan_file import planned_view
+
+    state = read_checkpoint(out_dir, command, fingerprint)
+    source = str(out_dir / CHECKPOINT_NAME)
+    done_names = state.get("views")
+    if not isinstance(done_names, list) or not all(isinstance(n, str) for n in done_names):
+        raise InputError(source, "state.views", "must be a list of view names")
+    if command == "plan" and done_names != names[:len(done_names)]:
+        raise InputError(source, "state.views", "does not match the views this run plans")
+    if rng is not None:
+        restore_rng(rng, state.get("rng"), source)
+    if not done_names:
+        return []
+    plan_path = out_dir / "plan.json"
+    by_name = {r.camera.name: r for r in read_camera_file(plan_path).cameras}
+    missing = [n for n in done_names if n not in by_name]
+    if missing:
+        raise InputError(str(plan_path), "cameras", f"lacks the checkpoint's views "
+                         f"{', '.join(missing)}; run without --resume to start over")
+    return [planned_view(by_name[n], str(plan_path)) for n in done_names]
+
+
 def write_plan_outputs(out_dir: Path, result, camera_file, placed) -> None:
     from nbvplan.io.cameras import write_camera_file
     from nbvplan.io.plan_file import plan_camera_file
     from nbvplan.report.figures import convergence_figure, representative_steps
 
     write_camera_file(out_dir / "plan.json",
-                      plan_camera_file(result, camera_file.intrinsics, placed,
+                      plan_camera_file(result.views, camera_file.intrinsics, placed,
                                        camera_file.origin))
     if result.views and result.views[0].history:
         by_step = {view.step: view for view in result.views}
@@ -183,14 +235,20 @@ def select(
     fitness: Fitness = typer.Option(Fitness.visibility, "--fitness"),
     roi: Roi = typer.Option(Roi.all, "--roi"),
     threads: int = typer.Option(None, "--threads", help="Threads (default: all cores)."),
+    resume: bool = RESUME_OPTION,
     seed: int = typer.Option(0, "--seed", help="Unused by brute force; accepted for symmetry."),
 ) -> None:
     """Pick the best of a finite set of candidate cameras, greedily (brute force).
 
-    Example: nbvplan select scene.ply --cameras initial.json --candidates photos.json --out sel/
+    Writes plan.json (and checkpoint.json) after every pick; --resume goes on after an
+    interruption. Example:
+    nbvplan select scene.ply --cameras initial.json --candidates photos.json --out sel/
     """
-    from nbvplan.io.cameras import read_camera_file
-    from nbvplan.io.plan_file import write_ranking_csv
+    import dataclasses
+
+    from nbvplan.io.cameras import read_camera_file, write_camera_file
+    from nbvplan.io.checkpoint import input_fingerprint, write_checkpoint
+    from nbvplan.io.plan_file import plan_camera_file, write_ranking_csv
     from nbvplan.planner import PlannerConfig, select_views
 
     check_seed(seed)
@@ -211,12 +269,30 @@ def select(
     if not pool:
         raise InputError(str(candidates), "cameras", "every candidate is already placed")
     config = PlannerConfig(fitness=fitness.value, n_threads=threads)
+    fingerprint = input_fingerprint("select", [mesh, cameras, candidates], {
+        "views": views, "fitness": fitness.value, "roi": roi.value,
+        "camera_model": camera_model})
+    done = []
+    if resume:
+        index_of = {camera.name: i for i, camera in enumerate(pool)}
+        done = [dataclasses.replace(view, candidate_index=index_of.get(view.camera.name))
+                for view in resume_views(out_dir, "select", fingerprint, None, [])]
+    finished = list(done)
+
+    def on_view(view) -> None:
+        finished.append(view)
+        write_camera_file(out_dir / "plan.json", plan_camera_file(
+            finished, camera_file.intrinsics, placed, camera_file.origin))
+        write_checkpoint(out_dir, "select", fingerprint,
+                         {"views": [v.camera.name for v in finished]},
+                         complete=len(finished) == min(views, len(pool)))
+        progress.update(task, advance=1, info=view.camera.name)
+
     with progress_bars() as progress:
         task = progress.add_task("views", total=min(views, len(pool)), info="")
+        progress.update(task, advance=len(done))
         result = select_views(scene, [r.camera for r in placed], pool, views, config,
-                              roi=roi.value,
-                              on_view=lambda v: progress.update(task, advance=1,
-                                                                info=v.camera.name))
+                              roi=roi.value, on_view=on_view, done=done)
     write_plan_outputs(out_dir, result, camera_file, placed)
     write_ranking_csv(out_dir / "ranking.csv", result)
     out_console.print(summary_table(result, f"{len(result.views)} of {len(pool)} candidates"))
@@ -421,19 +497,22 @@ def simulate(
     scheduler: str = typer.Option(None, "--scheduler", help="Dask scheduler address, e.g. "
                                   "tcp://host:8786 (needs nbvplan[cluster])."),
     exact: bool = EXACT_OPTION,
+    resume: bool = RESUME_OPTION,
     seed: int = typer.Option(0, "--seed", help="Study seed (forests and searches)."),
 ) -> None:
     """Run the paper's simulated study: planned views against baselines on random forests.
 
-    Writes results.json, summary.md and the figures. Example:
+    Writes results.json, summary.md and the figures; results.json after every finished run,
+    so --resume goes on with the runs not finished. Example:
     nbvplan simulate --runs 18 --views 20 --fitness visibility,geometry --out study/
     """
     config = _study_config(runs, views, fitness, population, generations, seed, exact)
     if jobs is not None:
         check_positive(jobs, "--jobs")
     out_dir = ensure_writable_dir(out)
-    command = "nbvplan simulate " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else None
-    _run_and_write_study(out_dir, config, jobs, scheduler, command)
+    command = "nbvplan simulate " + " ".join(a for a in sys.argv[2:] if a != "--resume") \
+        if len(sys.argv) > 2 else None
+    _run_and_write_study(out_dir, config, jobs, scheduler, command, resume)
 
 
 def _study_config(runs, views, fitness, population, generations, seed, exact):
@@ -451,16 +530,18 @@ def _study_config(runs, views, fitness, population, generations, seed, exact):
                                                  generations=generations))
 
 
-def _run_and_write_study(out_dir: Path, config, jobs, scheduler, command) -> None:
+def _run_and_write_study(out_dir: Path, config, jobs, scheduler, command,
+                         resume: bool = False) -> None:
     import time
 
     from nbvplan.io.atomic import write_text_atomic
-    from nbvplan.io.study_file import summary_markdown, write_results_json
+    from nbvplan.io.study_file import read_results_json, summary_markdown, write_results_json
     from nbvplan.report.study import write_study_figures
     from nbvplan.sim.study import make_forest, run_study
 
     start = time.perf_counter()
-    finished = []
+    finished = read_results_json(out_dir / "results.json", config) if resume else []
+    todo = sorted(set(range(config.runs)) - {r.run for r in finished})
 
     def on_run(result) -> None:
         # Every finished run is on disk at once: an interrupted study keeps what it measured.
@@ -476,7 +557,9 @@ def _run_and_write_study(out_dir: Path, config, jobs, scheduler, command) -> Non
 
     with progress_bars() as progress:
         task = progress.add_task("runs", total=config.runs, info="")
-        results = run_study(config, jobs=jobs, scheduler=scheduler, on_run=on_run)
+        progress.update(task, advance=config.runs - len(todo))
+        run_study(config, jobs=jobs, scheduler=scheduler, runs=todo, on_run=on_run)
+    results = finished
     wall_s = time.perf_counter() - start
     write_results_json(out_dir / "results.json", config, results, wall_s)
     summary = summary_markdown(config, results, wall_s, command)
@@ -503,6 +586,11 @@ def demo(
     out_dir = ensure_writable_dir(out)
     _run_and_write_study(out_dir, config, None, None, f"nbvplan demo --views {views} "
                          f"--seed {seed}" + (" --exact" if exact else ""))
+
+
+# Command groups that live in their own modules; each adds its commands to the app.
+for _module in ("nbvplan.cli_export",):
+    importlib.import_module(_module).register(app)
 
 
 def main() -> None:

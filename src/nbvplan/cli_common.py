@@ -8,6 +8,7 @@ option) and the field, and exit code 2.
 from __future__ import annotations
 
 import functools
+import inspect
 import math
 from collections.abc import Callable
 from enum import StrEnum
@@ -36,6 +37,8 @@ class Roi(StrEnum):
 def handles_input_errors(command: Callable) -> Callable:
     """Turn our input errors into one line and exit 2, and Ctrl-C into a clean stop."""
 
+    resumable = "resume" in inspect.signature(command).parameters
+
     @functools.wraps(command)
     def wrapper(*args, **kwargs):
         try:
@@ -44,7 +47,12 @@ def handles_input_errors(command: Callable) -> Callable:
             console.print(f"[bold red]error:[/] {error}", highlight=False, soft_wrap=True)
             raise typer.Exit(2) from None
         except KeyboardInterrupt:
-            console.print("[yellow]interrupted:[/] nothing was written for the unfinished step")
+            if resumable:
+                console.print("[yellow]interrupted:[/] the finished steps are saved; run the "
+                              "same command with --resume to go on")
+            else:
+                console.print("[yellow]interrupted:[/] nothing was written for the unfinished "
+                              "step")
             raise typer.Exit(130) from None
 
     return wrapper
@@ -116,6 +124,9 @@ EXACT_OPTION = typer.Option(
     False, "--exact", help="Score every candidate with exact ray queries (the reference path; "
     "slower). By default candidates above the mesh are scored from a per-scene sky table and "
     "the best few re-scored exactly.")
+RESUME_OPTION = typer.Option(
+    False, "--resume", help="Go on with an interrupted run of the same command, inputs and "
+    "options in the same --out (its checkpoint.json), instead of starting over.")
 CAMERA_MODEL_OPTION = typer.Option(
     None, "--camera-model", help="WIDTH_PX,HEIGHT_PX,HFOV_DEG of the camera, needed when "
     "--cameras is a pose CSV (name,x,y,z,pitch_deg,yaw_deg).")

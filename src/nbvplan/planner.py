@@ -231,6 +231,11 @@ class _GreedyState:
         self.views.append(view)
         return view
 
+    def replay(self, view: PlannedView) -> None:
+        """Place a view decided earlier (from a checkpoint) exactly as it was placed then."""
+        self.coverage.add_view(view.camera, self.visibility.visible(view.camera))
+        self.views.append(view)
+
     def plan(self, bounds: SearchBounds | None, search: str = "exact",
              n_search_vertices: int | None = None) -> Plan:
         return Plan(initial=self.initial, views=tuple(self.views), fitness=self.config.fitness,
@@ -306,7 +311,8 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
                config: PlannerConfig | None = None, roi: str = "all",
                on_view: Callable[[PlannedView], None] | None = None,
                on_generation: Callable[[int, GenerationStats], None] | None = None,
-               first_step: int = 1, view_names: Sequence[str] | None = None) -> Plan:
+               first_step: int = 1, view_names: Sequence[str] | None = None,
+               done: Sequence[PlannedView] = ()) -> Plan:
     """Plan ``n_views`` next best views greedily with the evolutionary search.
 
     Parameters
@@ -322,6 +328,9 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
     on_view, on_generation : progress callbacks (the core never prints)
     first_step : step number of the first new view (views already planned keep theirs)
     view_names : a name per new view (default ``nbv_NN`` with the step number)
+    done : the first views of this very plan, from a checkpoint of an interrupted run: they
+        are placed again as they were and planning goes on after them. With ``rng`` in the
+        state it had after the last of them, the plan equals the uninterrupted one.
     """
     _check_views(n_views)
     config = config or PlannerConfig()
@@ -341,7 +350,14 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
     def estimated_objective(genes: np.ndarray) -> np.ndarray:
         return scorer.scores(genes, intrinsics)
 
-    for step in range(first_step, first_step + n_views):
+    if len(done) > n_views:
+        raise InputError("", "done", f"{len(done)} views done, but only {n_views} asked for")
+    for expected_step, view in enumerate(done, start=first_step):
+        if view.step != expected_step:
+            raise InputError("", "done", f"view {view.camera.name!r} has step {view.step}, "
+                             f"expected {expected_step}")
+        state.replay(view)
+    for step in range(first_step + len(done), first_step + n_views):
         def report(stats: GenerationStats, step=step) -> None:
             if on_generation is not None:
                 on_generation(step, stats)
@@ -374,12 +390,14 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
 
 def select_views(scene: Scene, initial: Sequence[Camera], candidates: Sequence[Camera],
                  n_views: int, config: PlannerConfig | None = None, roi: str = "all",
-                 on_view: Callable[[PlannedView], None] | None = None) -> Plan:
+                 on_view: Callable[[PlannedView], None] | None = None,
+                 done: Sequence[PlannedView] = ()) -> Plan:
     """Pick ``n_views`` of ``candidates`` greedily by brute force (each at most once).
 
     A candidate's visibility does not change from step to step, so it is computed once; only
     the fitness is re-scored against the updated state. Fewer views are returned when the
-    candidates run out.
+    candidates run out. ``done``: the first picks of this selection, from a checkpoint (their
+    ``candidate_index`` says which candidate); the selection goes on after them.
     """
     _check_views(n_views)
     if not candidates:
@@ -389,7 +407,16 @@ def select_views(scene: Scene, initial: Sequence[Camera], candidates: Sequence[C
     candidates = list(candidates)
     seen = state.visibility.visible_batch(candidates)
     remaining = list(range(len(candidates)))
-    for step in range(1, min(n_views, len(candidates)) + 1):
+    for expected_step, view in enumerate(done, start=1):
+        index = view.candidate_index
+        if (view.step != expected_step or index not in remaining
+                or candidates[index].name != view.camera.name):
+            raise InputError("", "done", f"pick {view.camera.name!r} does not continue this "
+                             "selection")
+        remaining.remove(index)
+        state.coverage.add_view(candidates[index], seen[index])
+        state.views.append(view)
+    for step in range(1 + len(done), min(n_views, len(candidates)) + 1):
         with single_threaded_blas():
             scores = state.score([candidates[i] for i in remaining],
                                  [seen[i] for i in remaining])

@@ -14,8 +14,10 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from nbvplan.camera import Intrinsics
+from nbvplan.errors import InputError
 from nbvplan.io.atomic import write_text_atomic
 from nbvplan.io.cameras import CameraFile, CameraRecord, GeoOrigin
+from nbvplan.optimize import GenerationStats
 from nbvplan.planner import Plan, PlannedView
 
 
@@ -29,20 +31,31 @@ def planned_record(view: PlannedView) -> CameraRecord:
                         fitness=view.fitness, extra=extra)
 
 
-def plan_camera_file(plan: Plan, intrinsics: Intrinsics,
-                     placed: Sequence[CameraRecord] | None = None,
-                     origin: GeoOrigin | None = None) -> CameraFile:
-    """The camera file of a plan.
+def planned_view(record: CameraRecord, source: str = "") -> PlannedView:
+    """The planned view of a ``planned`` record written by :func:`planned_record`."""
+    extra = record.extra
+    where = f"cameras[{record.camera.name}]"
+    if record.role != "planned":
+        raise InputError(source, f"{where}.role", "is not a planned camera")
+    try:
+        history = tuple(GenerationStats(generation, float(best), float(mean))
+                        for generation, (best, mean) in enumerate(extra.get("history", ())))
+        counts = {key: int(extra[key]) for key in ("n_seen", "n_newly_seen", "n_evaluations")}
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(source, f"{where}.extra", f"lacks the planner's numbers ({exc})"
+                         ) from None
+    return PlannedView(step=record.step, camera=record.camera, fitness=record.fitness,
+                       history=history, **counts)
 
-    Parameters
-    ----------
-    placed : the records of the cameras that were placed before planning, kept as they were
-        (roles, steps, extra keys); default: the plan's initial cameras with role ``initial``
-    """
-    if placed is None:
-        placed = [CameraRecord(camera=camera, role="initial") for camera in plan.initial]
+
+def plan_camera_file(views: Sequence[PlannedView], intrinsics: Intrinsics,
+                     placed: Sequence[CameraRecord], origin: GeoOrigin | None = None
+                     ) -> CameraFile:
+    """The camera file of a plan: the cameras placed before it, kept as they were (roles,
+    steps, extra keys), then its planned views (all of them, or the first few of an
+    unfinished plan)."""
     return CameraFile(intrinsics=intrinsics,
-                      cameras=(*placed, *(planned_record(view) for view in plan.views)),
+                      cameras=(*placed, *(planned_record(view) for view in views)),
                       origin=origin)
 
 

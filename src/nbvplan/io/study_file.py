@@ -8,8 +8,10 @@ from dataclasses import asdict
 from pathlib import Path
 
 from nbvplan.camera import Camera
+from nbvplan.errors import InputError
 from nbvplan.io.atomic import write_text_atomic
-from nbvplan.sim.study import RunResult, StudyConfig, summarize
+from nbvplan.sim.forest import default_intrinsics
+from nbvplan.sim.study import MethodResult, RunResult, StudyConfig, summarize
 
 SUMMARY_VIEWS = (0, 5, 10, 20)
 
@@ -24,16 +26,21 @@ def _camera_json(camera: Camera) -> dict:
             "pitch_deg": camera.pitch_deg, "yaw_deg": camera.yaw_deg}
 
 
+def _config_json(config: StudyConfig) -> dict:
+    # Through JSON once, so that it compares equal to what a reader gets back.
+    return json.loads(json.dumps({
+        "runs": config.runs, "views": config.views, "methods": list(config.methods),
+        "seed": config.seed, "nadir_altitude_m": config.nadir_altitude_m,
+        "pitch_range_deg": list(config.pitch_range_deg), "area_margin_m": config.area_margin_m,
+        "resolution_scale": config.resolution_scale, "exact": config.exact,
+        "forest": asdict(config.forest), "evolution": asdict(config.evolution)}))
+
+
 def study_json(config: StudyConfig, results: Sequence[RunResult], wall_s: float | None = None
                ) -> dict:
     """Everything a study measured, as plain JSON types."""
     return {
-        "config": {"runs": config.runs, "views": config.views, "methods": list(config.methods),
-                   "seed": config.seed, "nadir_altitude_m": config.nadir_altitude_m,
-                   "pitch_range_deg": list(config.pitch_range_deg),
-                   "area_margin_m": config.area_margin_m,
-                   "resolution_scale": config.resolution_scale, "exact": config.exact,
-                   "forest": asdict(config.forest), "evolution": asdict(config.evolution)},
+        "config": _config_json(config),
         "complete": len(results) == config.runs,
         "wall_s": wall_s,
         "runs": [{
@@ -58,6 +65,55 @@ def study_json(config: StudyConfig, results: Sequence[RunResult], wall_s: float 
 def write_results_json(path: str | Path, config: StudyConfig, results: Sequence[RunResult],
                        wall_s: float | None = None) -> None:
     write_text_atomic(path, json.dumps(study_json(config, results, wall_s), indent=1))
+
+
+def read_results_json(path: str | Path, config: StudyConfig) -> list[RunResult]:
+    """The finished runs of a ``results.json`` written by :func:`write_results_json` for this
+    very ``config`` (what ``simulate --resume`` goes on from).
+
+    Raises
+    ------
+    InputError
+        Naming the file: missing, malformed, or written for another configuration.
+    """
+    source = str(path)
+    try:
+        payload = json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError(source, "--resume", "no results.json in this folder; run without "
+                         "--resume to start") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(source, "", f"cannot read the study's results ({exc})") from None
+    if not isinstance(payload, dict) or payload.get("config") != _config_json(config):
+        raise InputError(source, "config", "written by a study with other options; resume "
+                         "with the same ones, or run without --resume to start over")
+    intrinsics = default_intrinsics()
+    try:
+        return [_run_from_json(entry, intrinsics) for entry in payload["runs"]]
+    except (KeyError, TypeError, ValueError, InputError) as exc:
+        raise InputError(source, "runs", f"malformed ({exc})") from None
+
+
+def _run_from_json(entry: dict, intrinsics) -> RunResult:
+    def cameras(items) -> tuple[Camera, ...]:
+        return tuple(Camera(c["position_m"], c["pitch_deg"], c["yaw_deg"], intrinsics,
+                            c["name"]) for c in items)
+
+    def rows(items) -> tuple[tuple[int, ...], ...]:
+        return tuple(tuple(int(v) for v in row) for row in items)
+
+    methods = {name: MethodResult(
+        method=name, cameras=cameras(m["cameras"]),
+        targets_seen=tuple(int(v) for v in m["targets_seen"]),
+        target_pixels=tuple(int(v) for v in m["target_pixels"]),
+        fitness=tuple(float(v) for v in m["fitness"]),
+        histories=tuple(tuple((float(a), float(b)) for a, b in h) for h in m["histories"]),
+        seconds=float(m["seconds"]), pixels_per_camera=rows(m["pixels_per_camera"]))
+        for name, m in entry["methods"].items()}
+    return RunResult(run=int(entry["run"]), initial=cameras(entry["initial_cameras"]),
+                     initial_pixels=rows(entry["initial_pixels"]), methods=methods,
+                     n_faces=int(entry["n_faces"]), n_targets=int(entry["n_targets"]),
+                     seconds=float(entry["seconds"]))
 
 
 def summary_markdown(config: StudyConfig, results: Sequence[RunResult],

@@ -1,0 +1,108 @@
+"""Checkpoints of long commands: what is done, and what is needed to go on exactly as before.
+
+A command that plans view after view (``plan``, ``select``) or run after run (``simulate``)
+writes its outputs so far and ``checkpoint.json`` into its output folder after every step, each
+atomically. ``--resume`` reads the checkpoint back, checks that it was made by the same command
+with the same inputs and options (a fingerprint of the input files' bytes and the options), and
+goes on after the last finished step. The checkpoint holds what the outputs cannot: the state
+of the random generator after that step, so the resumed run draws what the uninterrupted run
+would have drawn and ends with the same plan.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from nbvplan.errors import InputError
+from nbvplan.io.atomic import write_text_atomic
+
+CHECKPOINT_NAME = "checkpoint.json"
+FORMAT_VERSION = 1
+_READ_CHUNK = 1 << 20
+
+
+def input_fingerprint(command: str, files: Sequence[str | os.PathLike],
+                      options: Mapping[str, object]) -> str:
+    """SHA-256 (hex) of the command, the bytes of each input file and the options.
+
+    ``options`` must be JSON types; options that do not change the result (thread counts)
+    should be left out, so a run may resume with another.
+    """
+    digest = hashlib.sha256(command.encode())
+    for path in files:
+        digest.update(b"\0file\0")
+        try:
+            with open(path, "rb") as handle:
+                while chunk := handle.read(_READ_CHUNK):
+                    digest.update(chunk)
+        except OSError as exc:
+            raise InputError(str(path), "", f"cannot read ({exc.strerror})") from None
+    digest.update(json.dumps(options, sort_keys=True).encode())
+    return digest.hexdigest()
+
+
+def write_checkpoint(out_dir: str | os.PathLike, command: str, fingerprint: str,
+                     state: Mapping[str, object], complete: bool) -> None:
+    """Write ``checkpoint.json`` atomically: the command, the fingerprint, ``complete`` and
+    the command's own ``state`` (JSON types)."""
+    payload = {"format": FORMAT_VERSION, "command": command, "fingerprint": fingerprint,
+               "complete": bool(complete), "state": dict(state)}
+    write_text_atomic(Path(out_dir) / CHECKPOINT_NAME, json.dumps(payload, indent=1))
+
+
+def read_checkpoint(out_dir: str | os.PathLike, command: str, fingerprint: str) -> dict:
+    """The ``state`` of the checkpoint in ``out_dir``, after checking where it came from.
+
+    Raises
+    ------
+    InputError
+        Naming the checkpoint file: missing, unreadable, malformed, or made by another
+        command or with other inputs or options.
+    """
+    path = Path(out_dir) / CHECKPOINT_NAME
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(source, "--resume", "no checkpoint in this folder; run without "
+                         "--resume to start") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(source, "", f"cannot read the checkpoint ({exc})") from None
+    try:
+        payload = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(source, "", f"not a checkpoint (invalid JSON: {exc.msg})") from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT_VERSION:
+        raise InputError(source, "format", f"not a version-{FORMAT_VERSION} checkpoint")
+    if payload.get("command") != command:
+        raise InputError(source, "command", f"made by 'nbvplan {payload.get('command')}', "
+                         f"not 'nbvplan {command}'; use another --out")
+    if payload.get("fingerprint") != fingerprint:
+        raise InputError(source, "fingerprint", "made with other inputs or options; resume "
+                         "with the same ones, or run without --resume to start over")
+    state = payload.get("state")
+    if not isinstance(state, dict):
+        raise InputError(source, "state", "must be an object")
+    return state
+
+
+def rng_state(rng: np.random.Generator) -> dict:
+    """The generator's state as JSON types."""
+    return rng.bit_generator.state
+
+
+def restore_rng(rng: np.random.Generator, state: object, source: str) -> None:
+    """Put ``rng`` back into a state saved by :func:`rng_state`."""
+    try:
+        if not isinstance(state, dict) or state.get("bit_generator") != type(
+                rng.bit_generator).__name__:
+            raise ValueError("another generator")
+        rng.bit_generator.state = state
+    except (TypeError, ValueError, KeyError, OverflowError) as exc:
+        raise InputError(source, "state.rng", f"not a saved generator state ({exc})") from None
