@@ -1,0 +1,243 @@
+"""What every mission format shares: the geodetic waypoints, altitudes, headings, footprints.
+
+A :class:`Mission` is the flight of a :class:`~nbvplan.route.Route` in geographic terms: the climb
+point above home, the views in route order, the climb point again. Positions go from the local
+ENU frame to WGS84 in one place, :func:`enu_to_geodetic` (``pymap3d.enu2geodetic``, the frame's
+origin at ``GeoOrigin``).
+
+Altitudes (``Mission.altitude``):
+
+- ``"relative"`` (default): metres above the take-off point (home), the geodetic height of each
+  point minus that of home.
+- ``"amsl"``: the geodetic height of each point, i.e. the origin's ``alt_m`` plus the height in
+  the local frame (and the Earth's curvature): metres above mean sea level when the origin's
+  altitude is above mean sea level.
+
+Every writer states the mode in the file (a frame number, a mode field, a description or a
+property).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pymap3d
+
+from nbvplan.camera import Camera
+from nbvplan.errors import InputError
+from nbvplan.io.cameras import GeoOrigin
+from nbvplan.route import FlightConfig, Route
+from nbvplan.scene import Scene
+
+KML_NS = "http://www.opengis.net/kml/2.2"
+"""The KML 2.2 namespace (the map export and DJI's WPML both build on KML)."""
+
+ALTITUDE_MODES = ("relative", "amsl")
+"""How a mission gives altitudes: above the take-off point, or above mean sea level."""
+
+ALTITUDE_DECIMALS = 3
+"""Altitudes and heights are written rounded to millimetres."""
+
+DEFAULT_FOOTPRINT_RANGE_M = 500.0
+"""Longest distance in metres from the camera to a footprint corner: a corner ray at or above
+the horizon, or one that hits nothing within this range, ends here."""
+
+TAKEOFF_NAME = "take-off climb"
+"""Name of the first waypoint, the climb point above home where the flight begins."""
+RETURN_NAME = "return above home"
+"""Name of the last waypoint, the climb point again, from which the drone lands or returns."""
+
+
+@dataclass(frozen=True, eq=False)
+class MissionWaypoint:
+    """One waypoint of a mission, in geographic terms."""
+
+    name: str
+    """The view's name, or :data:`TAKEOFF_NAME` / :data:`RETURN_NAME`."""
+    takes_photo: bool
+    """True for a view (gimbal, then one photo); False for the climb point."""
+    step: int | None
+    """The planning step of a view; None for the climb point."""
+    position_w: np.ndarray
+    """(3,) float64, metres, local ENU: where the drone flies (after any safety lift)."""
+    lat_deg: float
+    lon_deg: float
+    altitude_m: float
+    """Altitude in the mission's :attr:`Mission.altitude` mode."""
+    heading_deg: float
+    """Compass heading in [0, 360): degrees clockwise from north. The climb point takes the
+    heading of the view next to it, so that the drone turns while it is still high."""
+    pitch_deg: float
+    """Gimbal pitch in degrees, 0 = horizon, -90 = nadir (the neighbouring view's for the
+    climb point)."""
+    footprint_lonlat: np.ndarray | None
+    """(5, 2) float64 closed ring (lon, lat) of the view's ground footprint, counterclockwise;
+    None for the climb point."""
+
+
+@dataclass(frozen=True, eq=False)
+class Mission:
+    """A checked, ordered flight ready to be written in any format."""
+
+    name: str
+    origin: GeoOrigin
+    altitude: str
+    """One of :data:`ALTITUDE_MODES`."""
+    home_lat_deg: float
+    home_lon_deg: float
+    home_height_m: float
+    """Geodetic height of home (the origin's datum), metres."""
+    home_altitude_m: float
+    """Home's altitude in the mission's mode (0 when relative)."""
+    waypoints: tuple[MissionWaypoint, ...]
+    """The climb point, the views in flight order, the climb point."""
+    flight: FlightConfig
+    """Speeds and times the route was planned with."""
+
+    @property
+    def views(self) -> list[MissionWaypoint]:
+        return [waypoint for waypoint in self.waypoints if waypoint.takes_photo]
+
+    @property
+    def takeoff_altitude_m(self) -> float:
+        """Altitude of the climb point in the mission's mode."""
+        return self.waypoints[0].altitude_m
+
+    @property
+    def altitude_reference(self) -> str:
+        """The altitude mode in words, for the files that carry a description."""
+        if self.altitude == "relative":
+            return "altitudes in metres above the take-off point (home)"
+        return (f"altitudes in metres above mean sea level (origin altitude "
+                f"{self.origin.alt_m:g} m plus height in the local frame)")
+
+
+def enu_to_geodetic(points_w: np.ndarray, origin: GeoOrigin
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Local ENU points to WGS84.
+
+    Parameters
+    ----------
+    points_w : (N, 3) float, metres: east, north, up from the origin
+    origin : the frame's origin; its ``alt_m`` is the height of the ENU origin
+
+    Returns
+    -------
+    lat_deg, lon_deg, height_m : (N,) float64 each; height in the datum of ``origin.alt_m``
+    """
+    points = np.asarray(points_w, dtype=np.float64).reshape(-1, 3)
+    lat, lon, height = pymap3d.enu2geodetic(points[:, 0], points[:, 1], points[:, 2],
+                                            origin.lat_deg, origin.lon_deg, origin.alt_m)
+    return np.asarray(lat, dtype=np.float64), np.asarray(lon, dtype=np.float64), \
+        np.asarray(height, dtype=np.float64)
+
+
+def compass_heading_deg(yaw_deg: float) -> float:
+    """A yaw in [-360, 360] as a compass heading in [0, 360) (unchanged if already there)."""
+    return float(yaw_deg) % 360.0
+
+
+def signed_heading_deg(yaw_deg: float) -> float:
+    """A yaw as a heading in (-180, 180], the range DJI's WPML takes."""
+    heading = compass_heading_deg(yaw_deg)
+    return heading - 360.0 if heading > 180.0 else heading
+
+
+def camera_footprint_w(camera: Camera, scene: Scene | None = None, ground_z_m: float = 0.0,
+                       max_range_m: float = DEFAULT_FOOTPRINT_RANGE_M) -> np.ndarray:
+    """Where the four image corners land: the camera's ground footprint.
+
+    Each corner ray (pixels (0, 0), (W, 0), (W, H), (0, H)) ends at its first hit on the mesh
+    when a scene is given; otherwise, or where it misses the mesh, at the plane z =
+    ``ground_z_m``; a ray that reaches neither within ``max_range_m`` (e.g. one at or above the
+    horizon) ends at that range.
+
+    Returns
+    -------
+    (4, 3) float64, metres, world frame, in image-corner order.
+    """
+    k = camera.intrinsics
+    corners_px = np.array([[0.0, 0.0], [k.width_px, 0.0], [k.width_px, k.height_px],
+                           [0.0, k.height_px]])
+    directions = camera.pixel_rays_w(corners_px)
+    centre = camera.center_w
+    reach = np.full(4, np.inf)
+    if scene is not None:
+        _, reach = scene.cast_rays(np.broadcast_to(centre, directions.shape), directions)
+    downward = directions[:, 2] < 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        to_plane = np.where(downward, (ground_z_m - centre[2]) / directions[:, 2], np.inf)
+    to_plane = np.where(to_plane >= 0, to_plane, np.inf)
+    reach = np.where(np.isfinite(reach), reach, to_plane)
+    reach = np.minimum(reach, max_range_m)
+    return centre + reach[:, None] * directions
+
+
+def build_mission(cameras: Sequence[Camera], steps: Sequence[int], route: Route,
+                  origin: GeoOrigin, altitude: str = "relative",
+                  scene: Scene | None = None, name: str = "nbvplan mission",
+                  footprint_range_m: float = DEFAULT_FOOTPRINT_RANGE_M) -> Mission:
+    """The mission of a route over planned cameras.
+
+    Parameters
+    ----------
+    cameras, steps : the views in the route's input (planned) order, with their steps
+    route : from :func:`nbvplan.route.plan_route` over these views; its lifted positions are
+        flown, and footprints are computed from them
+    origin : geographic position of the local frame's origin
+    altitude : one of :data:`ALTITUDE_MODES`
+    scene : footprints hit the mesh when given, else the plane at home's height
+
+    Raises
+    ------
+    InputError
+        An unknown altitude mode, mismatched lengths, or a route with no view.
+    """
+    if altitude not in ALTITUDE_MODES:
+        raise InputError("", "altitude", f"must be one of {', '.join(ALTITUDE_MODES)}; "
+                         f"got {altitude!r}")
+    if not (len(cameras) == len(steps) == len(route.names)):
+        raise InputError("", "cameras", "cameras, steps and the route's views differ in number")
+    if not route.order:
+        raise InputError("", "route", "has no view to fly")
+    order = list(route.order)
+    points = np.vstack([route.climb_w, route.positions_w[order], route.climb_w, route.home_w])
+    lat, lon, height = enu_to_geodetic(points, origin)
+    # Millimetres: far below GNSS accuracy, and it spares pilots the float noise of the
+    # round trip through the ellipsoid (409.99999999940957 for 410).
+    height = np.round(height, ALTITUDE_DECIMALS)
+    home_height = float(height[-1])
+    altitudes = np.round(height - home_height, ALTITUDE_DECIMALS) if altitude == "relative" \
+        else height
+    flown = [cameras[i] for i in order]
+    waypoints = []
+    for row, camera in enumerate([flown[0], *flown, flown[-1]]):
+        is_view = 0 < row <= len(flown)
+        footprint = None
+        if is_view:
+            lifted = camera.with_pose(points[row], camera.pitch_deg, camera.yaw_deg)
+            ground = camera_footprint_w(lifted, scene, float(route.home_w[2]),
+                                        footprint_range_m)
+            footprint = _lonlat_ring(ground, origin)
+        waypoints.append(MissionWaypoint(
+            name=camera.name if is_view else (TAKEOFF_NAME if row == 0 else RETURN_NAME),
+            takes_photo=is_view, step=int(steps[order[row - 1]]) if is_view else None,
+            position_w=points[row].copy(), lat_deg=float(lat[row]), lon_deg=float(lon[row]),
+            altitude_m=float(altitudes[row]), heading_deg=compass_heading_deg(camera.yaw_deg),
+            pitch_deg=camera.pitch_deg, footprint_lonlat=footprint))
+    return Mission(name=name, origin=origin, altitude=altitude, home_lat_deg=float(lat[-1]),
+                   home_lon_deg=float(lon[-1]), home_height_m=home_height,
+                   home_altitude_m=float(altitudes[-1]), waypoints=tuple(waypoints),
+                   flight=route.flight)
+
+
+def _lonlat_ring(corners_w: np.ndarray, origin: GeoOrigin) -> np.ndarray:
+    """(4, 3) footprint corners -> (5, 2) closed (lon, lat) ring, counterclockwise (RFC 7946)."""
+    x, y = corners_w[:, 0], corners_w[:, 1]
+    signed_area = 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)
+    ring = corners_w if signed_area >= 0 else corners_w[::-1]
+    lat, lon, _ = enu_to_geodetic(ring, origin)
+    lonlat = np.column_stack([lon, lat])
+    return np.vstack([lonlat, lonlat[:1]])

@@ -1,0 +1,118 @@
+"""The mission for map viewers: KML 2.2 and GeoJSON (RFC 7946).
+
+Both hold the waypoints (name, step, heading, pitch, altitude), the route as one line (climb
+point, views, climb point) and each view's ground footprint (see
+:func:`~nbvplan.io.missions.common.camera_footprint_w`) as a polygon.
+
+Altitudes:
+
+- KML: waypoints and route carry their altitude with ``altitudeMode`` ``absolute`` (AMSL) or
+  ``relativeToGround`` (relative mode: KML has no "above take-off" mode, so a viewer draws
+  them above the terrain under each point; the document's description says which); footprints
+  are ``clampToGround``.
+- GeoJSON: positions are (lon, lat) only. RFC 7946 reads a third coordinate as a height above
+  the WGS84 ellipsoid, which neither of our modes is, so the altitude is the ``altitude_m``
+  property, and ``altitude_reference`` (on the collection and on every waypoint) says which.
+"""
+
+from __future__ import annotations
+
+import json
+from xml.etree import ElementTree as ET
+
+from nbvplan.io.missions.common import KML_NS, Mission, MissionWaypoint
+
+
+def kml_text(mission: Mission) -> str:
+    """The mission as a KML document (text)."""
+    ET.register_namespace("", KML_NS)
+    kml = ET.Element(_k("kml"))
+    document = ET.SubElement(kml, _k("Document"))
+    _text(document, "name", mission.name)
+    _text(document, "description", f"nbvplan mission; {mission.altitude_reference}")
+    mode = "relativeToGround" if mission.altitude == "relative" else "absolute"
+
+    waypoints = ET.SubElement(document, _k("Folder"))
+    _text(waypoints, "name", "waypoints")
+    for waypoint in mission.waypoints:
+        placemark = ET.SubElement(waypoints, _k("Placemark"))
+        _text(placemark, "name", waypoint.name)
+        data = ET.SubElement(placemark, _k("ExtendedData"))
+        for key, value in _waypoint_properties(waypoint, mission).items():
+            entry = ET.SubElement(data, _k("Data"), name=key)
+            _text(entry, "value", _kml_value(value))
+        point = ET.SubElement(placemark, _k("Point"))
+        _text(point, "altitudeMode", mode)
+        _text(point, "coordinates", _kml_position(waypoint))
+
+    route = ET.SubElement(document, _k("Placemark"))
+    _text(route, "name", "route")
+    line = ET.SubElement(route, _k("LineString"))
+    _text(line, "altitudeMode", mode)
+    _text(line, "coordinates", " ".join(_kml_position(w) for w in mission.waypoints))
+
+    footprints = ET.SubElement(document, _k("Folder"))
+    _text(footprints, "name", "footprints")
+    for waypoint in mission.views:
+        placemark = ET.SubElement(footprints, _k("Placemark"))
+        _text(placemark, "name", f"{waypoint.name} footprint")
+        polygon = ET.SubElement(placemark, _k("Polygon"))
+        _text(polygon, "altitudeMode", "clampToGround")
+        ring = ET.SubElement(ET.SubElement(polygon, _k("outerBoundaryIs")), _k("LinearRing"))
+        _text(ring, "coordinates", " ".join(f"{lon!r},{lat!r}"
+                                            for lon, lat in waypoint.footprint_lonlat.tolist()))
+    return ET.tostring(kml, encoding="unicode", xml_declaration=True) + "\n"
+
+
+def geojson_text(mission: Mission) -> str:
+    """The mission as a GeoJSON FeatureCollection (text)."""
+    features = []
+    for waypoint in mission.waypoints:
+        features.append(_feature({"type": "Point",
+                                  "coordinates": [waypoint.lon_deg, waypoint.lat_deg]},
+                                 _waypoint_properties(waypoint, mission)))
+    features.append(_feature({"type": "LineString",
+                              "coordinates": [[w.lon_deg, w.lat_deg] for w in mission.waypoints]},
+                             {"kind": "route", "name": "route",
+                              "altitudes_m": [w.altitude_m for w in mission.waypoints],
+                              "altitude_reference": mission.altitude}))
+    for waypoint in mission.views:
+        features.append(_feature({"type": "Polygon",
+                                  "coordinates": [waypoint.footprint_lonlat.tolist()]},
+                                 {"kind": "footprint", "name": waypoint.name,
+                                  "step": waypoint.step}))
+    collection = {"type": "FeatureCollection", "name": mission.name,
+                  "altitude_reference": mission.altitude,
+                  "description": mission.altitude_reference, "features": features}
+    return json.dumps(collection, indent=1, allow_nan=False) + "\n"
+
+
+def _waypoint_properties(waypoint: MissionWaypoint, mission: Mission) -> dict:
+    return {"kind": "view" if waypoint.takes_photo else "climb", "name": waypoint.name,
+            "step": waypoint.step, "heading_deg": waypoint.heading_deg,
+            "pitch_deg": waypoint.pitch_deg, "altitude_m": waypoint.altitude_m,
+            "altitude_reference": mission.altitude, "photos": int(waypoint.takes_photo)}
+
+
+def _feature(geometry: dict, properties: dict) -> dict:
+    return {"type": "Feature", "geometry": geometry, "properties": properties}
+
+
+def _kml_position(waypoint: MissionWaypoint) -> str:
+    return f"{waypoint.lon_deg!r},{waypoint.lat_deg!r},{waypoint.altitude_m!r}"
+
+
+def _kml_value(value: object) -> str:
+    if value is None:
+        return ""
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def _k(tag: str) -> str:
+    return f"{{{KML_NS}}}{tag}"
+
+
+def _text(parent: ET.Element, tag: str, text: str) -> ET.Element:
+    element = ET.SubElement(parent, _k(tag))
+    element.text = text
+    return element

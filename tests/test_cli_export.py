@@ -1,0 +1,187 @@
+"""``nbvplan export`` end to end on a tiny plan, and the bad input it must refuse."""
+
+import csv
+import io
+import json
+import zipfile
+
+import pymap3d
+import pytest
+from conftest import toy_forest
+from defusedxml import ElementTree
+from typer.testing import CliRunner
+
+from nbvplan.camera import Camera, Intrinsics
+from nbvplan.cli import app
+from nbvplan.io.cameras import CameraFile, CameraRecord, GeoOrigin, write_camera_file
+from nbvplan.io.mesh import write_ply
+
+K = Intrinsics.from_hfov(160, 120, 70.0)
+ORIGIN = GeoOrigin(46.0, 7.0, 1200.0)
+# Steps out of file order: the export must fly (and name) them by step.
+PLANNED = [(3, (15.0, 15.0, 12.0), -45.0, 225.0, 5.0, 40),
+           (1, (2.0, 18.0, 14.0), -60.0, 135.0, 9.0, 10),
+           (2, (18.0, 2.0, 13.0), -30.0, 315.0, 7.0, 30),
+           (4, (10.0, -6.0, 11.0), -50.0, 0.0, 8.0, 20)]
+
+
+def plan_file(path, origin=ORIGIN, planned=PLANNED):
+    records = [CameraRecord(Camera((5.0, 5.0, 15.0), -90.0, 0.0, K, name="init_0"), "initial")]
+    for step, position, pitch, yaw, fitness, newly_seen in planned:
+        records.append(CameraRecord(Camera(position, pitch, yaw, K, name=f"nbv_{step:02d}"),
+                                    "planned", step=step, fitness=fitness,
+                                    extra={"n_newly_seen": newly_seen}))
+    write_camera_file(path, CameraFile(K, tuple(records), origin))
+    return path
+
+
+def run(*args):
+    return CliRunner().invoke(app, ["export", *(str(a) for a in args)])
+
+
+def one_line_error(result, *needles):
+    assert result.exit_code == 2, result.output
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in result.output, result.output
+    for needle in needles:
+        assert needle in lines[0]
+
+
+@pytest.fixture
+def plan(tmp_path):
+    return plan_file(tmp_path / "plan.json")
+
+
+def test_qgc_export_flies_every_planned_view_once(plan, tmp_path):
+    out = tmp_path / "mission.plan"
+    result = run(plan, "--format", "qgc", "--out", out)
+    assert result.exit_code == 0, result.output
+    assert "route: 4 views" in result.output and "saved" in result.output
+    items = json.loads(out.read_text())["mission"]["items"]
+    assert sum(i["command"] == 2000 for i in items) == 4
+    views = [(items[k - 1], item["params"]) for k, item in enumerate(items)
+             if item["command"] == 16 and items[k - 1]["command"] == 1000]
+    assert len(views) == 4
+    by_step = {}
+    for step, (x, y, z), pitch, yaw, _, _ in PLANNED:
+        lat, lon, _ = pymap3d.enu2geodetic(x, y, z, ORIGIN.lat_deg, ORIGIN.lon_deg, ORIGIN.alt_m)
+        by_step[step] = (lat, lon, z, yaw % 360, pitch)
+    matched = set()
+    for gimbal, params in views:
+        step = next(s for s, (lat, lon, *_) in by_step.items()
+                    if abs(params[4] - lat) < 1e-6 and abs(params[5] - lon) < 1e-6)
+        _, _, z, heading, pitch = by_step[step]
+        assert params[6] == pytest.approx(z, abs=1e-3)
+        assert params[3] == heading and gimbal["params"][0] == pitch
+        matched.add(step)
+    assert matched == {1, 2, 3, 4}
+
+
+@pytest.mark.parametrize(("fmt", "suffix"), [("wpl", ".waypoints"), ("wpml", ".kmz"),
+                                             ("litchi", ".csv"), ("kml", ".kml"),
+                                             ("geojson", ".geojson")])
+def test_every_format_is_written(plan, tmp_path, fmt, suffix):
+    out = tmp_path / f"mission{suffix}"
+    result = run(plan, "--format", fmt, "--out", out, "--drone", "m30")
+    assert result.exit_code == 0, result.output
+    data = out.read_bytes()
+    if fmt == "wpl":
+        assert data.decode().splitlines()[0] == "QGC WPL 110"
+    elif fmt == "wpml":
+        waylines = zipfile.ZipFile(io.BytesIO(data)).read("wpmz/waylines.wpml")
+        assert waylines.count(b"takePhoto") == 4
+        assert b"<wpml:droneEnumValue>67<" in waylines
+        ElementTree.fromstring(waylines)
+    elif fmt == "litchi":
+        rows = list(csv.DictReader(io.StringIO(data.decode())))
+        assert sum(r["actiontype1"] == "1" for r in rows) == 4
+    elif fmt == "kml":
+        ElementTree.fromstring(data)
+    else:
+        assert len([f for f in json.loads(data)["features"]
+                    if f["properties"]["kind"] == "footprint"]) == 4
+
+
+def test_origin_option_serves_a_plan_without_one(tmp_path):
+    plan = plan_file(tmp_path / "bare.json", origin=None)
+    out = tmp_path / "m.geojson"
+    result = run(plan, "--format", "geojson", "--out", out, "--origin", "10.5,-20.25,30")
+    assert result.exit_code == 0, result.output
+    first_view = json.loads(out.read_text())["features"][1]
+    lon, lat = first_view["geometry"]["coordinates"]
+    assert abs(lat - 10.5) < 1e-3 and abs(lon + 20.25) < 1e-3
+
+
+def test_mesh_runs_the_safety_checks_and_prints_each_finding(tmp_path):
+    scene = toy_forest()
+    mesh = tmp_path / "toy.ply"
+    write_ply(mesh, scene.vertices_m, scene.faces, face_labels=scene.face_labels)
+    # 1 m above the crown at (5, 5) whose top is at 4 m: lifted until it keeps 5 m above it.
+    plan = plan_file(tmp_path / "low.json", planned=[(1, (5.0, 5.0, 5.0), -90.0, 0.0, 1.0, 5),
+                                                    (2, (15.0, 15.0, 12.0), -45.0, 90.0, 1.0, 5)])
+    out = tmp_path / "m.plan"
+    result = run(plan, "--format", "qgc", "--out", out, "--mesh", mesh, "--home", "10,10,0")
+    assert result.exit_code == 0, result.output
+    assert "safety: nbv_01: waypoint" in result.output and "lifted 4 m" in result.output
+    altitudes = [i["params"][6] for i in json.loads(out.read_text())["mission"]["items"]
+                 if i["command"] == 16]
+    assert 9.0 in altitudes  # lifted from 5 m to 9 m
+
+
+def test_battery_budget_drops_the_view_that_reveals_least(plan, tmp_path):
+    out = tmp_path / "m.plan"
+    result = run(plan, "--format", "qgc", "--out", out, "--battery-s", "50")
+    assert result.exit_code == 0, result.output
+    # nbv_01 has the highest fitness but reveals the fewest new vertices: it goes first.
+    assert "dropped nbv_01: battery" in result.output
+
+
+def test_same_seed_same_file(plan, tmp_path):
+    outputs = []
+    for name in ("a", "b"):
+        out = tmp_path / f"{name}.kmz"
+        assert run(plan, "--format", "wpml", "--out", out, "--seed", 5).exit_code == 0
+        outputs.append(out.read_bytes())
+    assert outputs[0] == outputs[1]
+
+
+def test_bad_format_is_one_line(plan, tmp_path):
+    one_line_error(run(plan, "--format", "mp4", "--out", tmp_path / "m"), "--format", "qgc")
+    assert not (tmp_path / "m").exists()
+
+
+def test_missing_origin_names_the_plan_and_field(tmp_path):
+    plan = plan_file(tmp_path / "bare.json", origin=None)
+    one_line_error(run(plan, "--format", "qgc", "--out", tmp_path / "m.plan"),
+                   "bare.json", "origin")
+
+
+def test_unwritable_output_is_one_line(plan, tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    one_line_error(run(plan, "--format", "qgc", "--out", blocker / "m.plan"), "--out")
+    one_line_error(run(plan, "--format", "qgc", "--out", tmp_path), "--out")
+
+
+@pytest.mark.parametrize(("args", "needle"), [
+    (["--format", "litchi", "--altitude", "amsl"], "--altitude"),
+    (["--format", "qgc", "--altitude", "agl"], "--altitude"),
+    (["--format", "qgc", "--autopilot", "inav"], "--autopilot"),
+    (["--format", "wpml", "--drone", "mini"], "--drone"),
+    (["--format", "qgc", "--speed", "0"], "--speed"),
+    (["--format", "qgc", "--clearance", "-1"], "--clearance"),
+    (["--format", "qgc", "--battery-s", "0"], "--battery-s"),
+    (["--format", "qgc", "--home", "1,2"], "--home"),
+    (["--format", "qgc", "--origin", "95,0,0"], "--origin"),
+    (["--format", "qgc", "--seed", "-1"], "--seed"),
+])
+def test_bad_options_are_one_line(plan, tmp_path, args, needle):
+    out = tmp_path / "m.out"
+    one_line_error(run(plan, "--out", out, *args), needle)
+    assert not out.exists()
+
+
+def test_plan_without_planned_views_is_refused(tmp_path):
+    plan = plan_file(tmp_path / "none.json", planned=[])
+    one_line_error(run(plan, "--format", "qgc", "--out", tmp_path / "m.plan"),
+                   "none.json", "planned")
