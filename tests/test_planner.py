@@ -24,10 +24,13 @@ from nbvplan.visibility import VertexVisibility
 FAST = EvolutionConfig(population=16, generations=4)
 
 
-def test_plan_is_deterministic_and_thread_independent(toy_scene, intrinsics, nadir_grid):
+@pytest.mark.parametrize("search_vertices", [0, 200], ids=["all-vertices", "sampled"])
+def test_plan_is_deterministic_and_thread_independent(toy_scene, intrinsics, nadir_grid,
+                                                      search_vertices):
     bounds = default_bounds(toy_scene)
     plans = [plan_views(toy_scene, nadir_grid, intrinsics, 3, bounds, np.random.default_rng(4),
-                        PlannerConfig(evolution=FAST, n_threads=threads))
+                        PlannerConfig(evolution=FAST, n_threads=threads,
+                                      search_vertices=search_vertices))
              for threads in (1, 2, 2)]
     cams = [[v.camera for v in p.views] for p in plans]
     assert cams[0] == cams[1] == cams[2]
