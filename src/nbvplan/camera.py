@@ -274,3 +274,150 @@ def projection_jacobian(points_c: np.ndarray, rotation_cam_from_world: np.ndarra
     row_u = scale * (r0[None, :] - a[:, None] * r2[None, :])
     row_v = scale * (r1[None, :] - b[:, None] * r2[None, :])
     return np.stack([row_u, row_v], axis=1)
+
+
+ROLL_FREE_COS_PITCH = 1e-9
+"""Below this cos(pitch) (within 6e-8 degrees of straight up or down) the heading and the roll
+turn the image about the same axis, so the whole turn is reported as yaw and roll as 0."""
+
+_ROTATION_TOLERANCE = 1e-6
+"""Largest deviation of ``R @ R.T`` from the identity accepted as a rotation."""
+
+
+def pose_angles_from_rotation(rotation_cam_from_world) -> tuple[float, float, float]:
+    """Gimbal pitch, compass yaw and roll of a camera-from-world rotation, in degrees.
+
+    The exact inverse of :func:`rotation_cam_from_world` when roll is 0. Roll is a turn of the
+    camera about its optical axis (camera z) after pitch and yaw::
+
+        R = [[cos r, sin r, 0], [-sin r, cos r, 0], [0, 0, 1]] @ rotation_cam_from_world(p, y)
+
+    so a positive roll turns the image's right edge down (right wing down, as for an aircraft).
+
+    Parameters
+    ----------
+    rotation_cam_from_world : (3, 3) float, a proper rotation (orthonormal to 1e-6, det +1) whose
+        rows are the camera's right, down and forward axes in the world (ENU) frame
+
+    Returns
+    -------
+    pitch_deg in [-90, 90] (0 = horizon, -90 = nadir), yaw_deg in (-180, 180] (clockwise from
+    north), roll_deg in (-180, 180]. Looking straight down or up, heading and roll cannot be told
+    apart: roll is then 0 and the image's turn is all in yaw (image-up = north for yaw 0).
+
+    Raises
+    ------
+    InputError
+        When the matrix is not a finite 3x3 proper rotation.
+    """
+    rotation = np.asarray(rotation_cam_from_world, dtype=np.float64)
+    if rotation.shape != (3, 3) or not np.isfinite(rotation).all():
+        raise InputError("", "rotation_cam_from_world",
+                         f"must be a finite 3x3 matrix, got shape {rotation.shape}")
+    if (np.abs(rotation @ rotation.T - np.eye(3)).max() > _ROTATION_TOLERANCE
+            or np.linalg.det(rotation) < 0):
+        raise InputError("", "rotation_cam_from_world",
+                         "is not a rotation (orthonormal with determinant +1)")
+    right, down, forward = rotation
+    cos_pitch = math.hypot(forward[0], forward[1])
+    pitch = math.atan2(forward[2], cos_pitch)
+    if cos_pitch < ROLL_FREE_COS_PITCH:
+        roll = 0.0
+        level_right = right
+    else:
+        # Without roll the right axis is horizontal; roll tilts it by sin(roll) * cos(pitch)
+        # downwards and the down axis's vertical part is -cos(roll) * cos(pitch).
+        roll = math.atan2(-right[2], -down[2])
+        level_right = math.cos(roll) * right - math.sin(roll) * down
+    # A roll-free right axis is (cos yaw, -sin yaw, 0).
+    yaw = math.atan2(-level_right[1], level_right[0])
+    return math.degrees(pitch), _half_turn_deg(math.degrees(yaw)), _half_turn_deg(
+        math.degrees(roll))
+
+
+def _half_turn_deg(angle_deg: float) -> float:
+    """An angle in degrees folded into (-180, 180]."""
+    folded = math.remainder(angle_deg, 360.0)
+    return 180.0 if folded == -180.0 else folded
+
+
+def nearest_roll_free_pose(cam_from_world) -> tuple[float, float, float]:
+    """The roll-free pose nearest to a camera-from-world rotation, for cameras our model cannot
+    hold exactly (photogrammetry gives every camera some roll).
+
+    "Nearest" is the smallest rotation angle between the two cameras. Dropping the roll of
+    :func:`pose_angles_from_rotation` instead would keep the viewing direction but, near nadir,
+    where heading and roll are hardly separable, turn the image by up to 180 degrees: a nadir
+    photo tilted by 0.3 degrees comes out of photogrammetry with its yaw pointing wherever the
+    tilt does and a roll that turns it back. The nearest pose keeps such a photo's image
+    orientation and moves its viewing direction by less than the tilt. For a roll-free rotation
+    it is the exact inverse of :func:`rotation_cam_from_world`.
+
+    Parameters
+    ----------
+    cam_from_world : (3, 3) float, a proper rotation taking world (ENU) vectors into the OpenCV
+        camera frame (rows: the camera's right, down and forward axes in the world)
+
+    Returns
+    -------
+    pitch_deg in [-90, 90], yaw_deg in (-180, 180], and turn_deg: the angle in degrees between
+    the given camera and the roll-free one (0 for a roll-free rotation).
+
+    Raises
+    ------
+    InputError
+        When the matrix is not a finite 3x3 proper rotation.
+    """
+    pose_angles_from_rotation(cam_from_world)  # validates the matrix
+    rotation = np.asarray(cam_from_world, dtype=np.float64)
+    right, down, forward = rotation
+
+    # A roll-free camera with yaw y has right axis h = (cos y, -sin y, 0) and, with u = (sin y,
+    # cos y, 0), down = sin(p) u - cos(p) z and forward = cos(p) u + sin(p) z. The agreement
+    # trace(R0 R^T) is then h.right + a sin p + b cos p: best over p at sqrt(a^2 + b^2) (or at
+    # |a| where b < 0, pitch at +-90 degrees), which leaves one angle, y, to search.
+    def terms(yaw):
+        sy, cy = np.sin(yaw), np.cos(yaw)
+        a = sy * down[0] + cy * down[1] + forward[2]
+        b = sy * forward[0] + cy * forward[1] - down[2]
+        level = cy * right[0] - sy * right[1]
+        return a, b, level
+
+    def score(yaw):
+        a, b, level = terms(yaw)
+        return level + np.where(b >= 0, np.hypot(a, b), np.abs(a))
+
+    def slope(yaw: float) -> float:
+        a, b, _ = terms(yaw)
+        sy, cy = math.sin(yaw), math.cos(yaw)
+        da = cy * down[0] - sy * down[1]
+        db = cy * forward[0] - sy * forward[1]
+        d_level = -(sy * right[0] + cy * right[1])
+        if b >= 0:
+            norm = math.hypot(a, b)
+            return d_level + ((a * da + b * db) / norm if norm > 0 else 0.0)
+        return d_level + math.copysign(da, a)
+
+    step = 2 * math.pi / 1440
+    grid = np.arange(1440) * step - math.pi
+    best = float(grid[int(np.argmax(score(grid)))])
+    low, high = best - step, best + step
+    if slope(low) > 0 > slope(high):
+        # Bisection on the slope: its root is well conditioned where the score is flat.
+        for _ in range(64):
+            middle = 0.5 * (low + high)
+            if slope(middle) > 0:
+                low = middle
+            else:
+                high = middle
+        best = 0.5 * (low + high)
+    a, b, _ = terms(best)
+    pitch = math.atan2(a, b) if b >= 0 else math.copysign(math.pi / 2, a)
+    between = rotation_cam_from_world(pitch, best).T @ rotation
+    # The angle of a rotation from both its trace and its skew part (acos alone is coarse
+    # near 0).
+    skew = np.array([between[2, 1] - between[1, 2], between[0, 2] - between[2, 0],
+                     between[1, 0] - between[0, 1]])
+    turn = math.degrees(math.atan2(0.5 * float(np.linalg.norm(skew)),
+                                   0.5 * (float(np.trace(between)) - 1.0)))
+    return math.degrees(pitch), _half_turn_deg(math.degrees(best)), turn

@@ -21,6 +21,7 @@ from nbvplan.cli_common import (
     CAMERAS_HELP,
     EXACT_OPTION,
     MESH_HELP,
+    ORIGIN_OPTION,
     RESUME_OPTION,
     Fitness,
     Roi,
@@ -29,9 +30,10 @@ from nbvplan.cli_common import (
     console,
     handles_input_errors,
     out_console,
-    parse_camera_model,
     parse_numbers,
+    parse_origin,
     progress_bars,
+    read_camera_source,
     summary_table,
 )
 from nbvplan.errors import InputError
@@ -44,13 +46,13 @@ app = typer.Typer(
     add_completion=False,
 )
 
-def load_inputs(mesh: Path, cameras: Path, camera_model: str | None = None):
-    """Mesh and camera file, validated (both raise InputError naming the file)."""
-    from nbvplan.io.cameras import read_camera_file
+def load_inputs(mesh: Path, cameras: Path, camera_model: str | None = None,
+                origin: str | None = None):
+    """Mesh and cameras (any source :func:`read_camera_source` reads), validated (both raise
+    InputError naming the file)."""
     from nbvplan.io.mesh import load_scene
 
-    intrinsics = parse_camera_model(camera_model)
-    camera_file = read_camera_file(cameras, intrinsics=intrinsics)
+    camera_file = read_camera_source(cameras, camera_model, origin=parse_origin(origin))
     scene = load_scene(mesh)
     return scene, camera_file
 
@@ -66,6 +68,7 @@ def plan(
     mesh: Path = typer.Argument(..., help=MESH_HELP),
     cameras: Path = typer.Option(..., "--cameras", help=CAMERAS_HELP),
     camera_model: str = CAMERA_MODEL_OPTION,
+    origin: str = ORIGIN_OPTION,
     out: Path = typer.Option(..., "--out", help="Output folder (created if needed)."),
     views: int = typer.Option(20, "--views", help="How many next best views to plan."),
     fitness: Fitness = typer.Option(Fitness.visibility, "--fitness",
@@ -120,8 +123,8 @@ def plan(
         "views": views, "fitness": fitness.value, "area": area_m, "margin": margin,
         "z_range": z_m, "pitch_range": pitch, "population": population,
         "generations": generations, "roi": roi.value, "exact": exact, "seed": seed,
-        "camera_model": camera_model})
-    scene, camera_file = load_inputs(mesh, cameras, camera_model)
+        "camera_model": camera_model, "origin": origin})
+    scene, camera_file = load_inputs(mesh, cameras, camera_model, origin)
     out_dir = ensure_writable_dir(out)
     placed = placed_records(camera_file)
     bounds = default_bounds(scene, area_m, z_m, pitch, margin_m=margin)
@@ -229,7 +232,9 @@ def select(
     cameras: Path = typer.Option(..., "--cameras", help=CAMERAS_HELP),
     camera_model: str = CAMERA_MODEL_OPTION,
     candidates: Path = typer.Option(..., "--candidates",
-                                    help="Camera file with the candidate cameras (e.g. photos)."),
+                                    help="The candidate cameras: a folder of photos already "
+                                    "taken, or any camera source --cameras takes."),
+    origin: str = ORIGIN_OPTION,
     out: Path = typer.Option(..., "--out", help="Output folder (created if needed)."),
     views: int = typer.Option(20, "--views", help="How many candidates to pick."),
     fitness: Fitness = typer.Option(Fitness.visibility, "--fitness"),
@@ -246,7 +251,7 @@ def select(
     """
     import dataclasses
 
-    from nbvplan.io.cameras import read_camera_file, write_camera_file
+    from nbvplan.io.cameras import write_camera_file
     from nbvplan.io.checkpoint import input_fingerprint, write_checkpoint
     from nbvplan.io.plan_file import plan_camera_file, write_ranking_csv
     from nbvplan.planner import PlannerConfig, select_views
@@ -255,9 +260,10 @@ def select(
     check_positive(views, "--views")
     if threads is not None:
         check_positive(threads, "--threads")
-    candidate_file = read_camera_file(candidates, intrinsics=parse_camera_model(camera_model),
-                                      role="candidate")
-    scene, camera_file = load_inputs(mesh, cameras, camera_model)
+    scene, camera_file = load_inputs(mesh, cameras, camera_model, origin)
+    # Geotagged candidates go into the frame of the cameras already placed.
+    candidate_file = read_camera_source(candidates, camera_model, role="candidate",
+                                        origin=parse_origin(origin) or camera_file.origin)
     out_dir = ensure_writable_dir(out)
     placed = placed_records(camera_file)
     placed_names = {r.camera.name for r in placed}
@@ -271,7 +277,7 @@ def select(
     config = PlannerConfig(fitness=fitness.value, n_threads=threads)
     fingerprint = input_fingerprint("select", [mesh, cameras, candidates], {
         "views": views, "fitness": fitness.value, "roi": roi.value,
-        "camera_model": camera_model})
+        "camera_model": camera_model, "origin": origin})
     done = []
     if resume:
         index_of = {camera.name: i for i, camera in enumerate(pool)}
@@ -295,8 +301,31 @@ def select(
                               roi=roi.value, on_view=on_view, done=done)
     write_plan_outputs(out_dir, result, camera_file, placed)
     write_ranking_csv(out_dir / "ranking.csv", result)
+    shares = write_selection_coverage(out_dir, scene, result, threads)
     out_console.print(summary_table(result, f"{len(result.views)} of {len(pool)} candidates"))
-    out_console.print(f"wrote {out_dir / 'plan.json'} and {out_dir / 'ranking.csv'}")
+    out_console.print(f"vertices seen: {100 * shares[0]:.1f} % by the initial cameras, "
+                      f"{100 * shares[1]:.1f} % with the selected photos")
+    out_console.print(f"wrote plan.json, ranking.csv, coverage_initial.ply, "
+                      f"coverage_selected.ply and coverage.png in {out_dir}")
+
+
+def write_selection_coverage(out_dir: Path, scene, result, threads) -> tuple[float, float]:
+    """Coverage of the initial cameras and of initial + selected: a coloured PLY of each and
+    the two top-down pictures side by side; returns the share of vertices each sees."""
+    from nbvplan.io.mesh import coverage_colors, write_ply
+    from nbvplan.planner import view_counts
+    from nbvplan.report.figures import coverage_figure
+
+    before = view_counts(scene, result.initial, n_threads=threads)
+    after = before + view_counts(scene, [v.camera for v in result.views], n_threads=threads)
+    scale = max(int(after.max()), 1)
+    for name, counts in (("coverage_initial.ply", before), ("coverage_selected.ply", after)):
+        write_ply(out_dir / name, scene.vertices_m, scene.faces, face_labels=scene.face_labels,
+                  vertex_colors=coverage_colors(counts, scale),
+                  vertex_scalars={"camera_count": counts.astype(np.float32)})
+    coverage_figure(scene.vertices_m, scene.faces,
+                    {"initial": before, "initial + selected": after}, out_dir / "coverage.png")
+    return float(np.mean(before > 0)), float(np.mean(after > 0))
 
 
 @app.command()
@@ -439,14 +468,13 @@ def render_views(
     --out renders/
     """
     from nbvplan.camera import Camera
-    from nbvplan.io.cameras import read_camera_file
     from nbvplan.io.forest_files import load_scene_with_targets, write_png
     from nbvplan.sim.render import render
 
     check_seed(seed)
     if not (math.isfinite(scale) and 0 < scale <= 8):
         raise InputError("--scale", "", f"must be in (0, 8], got {scale}")
-    camera_file = read_camera_file(cameras, intrinsics=parse_camera_model(camera_model))
+    camera_file = read_camera_source(cameras, camera_model)
     records = list(camera_file.cameras)
     if names:
         wanted = [n.strip() for n in names.split(",") if n.strip()]
@@ -589,7 +617,7 @@ def demo(
 
 
 # Command groups that live in their own modules; each adds its commands to the app.
-for _module in ("nbvplan.cli_export",):
+for _module in ("nbvplan.cli_cameras", "nbvplan.cli_export"):
     importlib.import_module(_module).register(app)
 
 

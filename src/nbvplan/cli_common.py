@@ -7,14 +7,17 @@ option) and the field, and exit code 2.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import inspect
 import math
+import warnings
 from collections.abc import Callable
 from enum import StrEnum
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
@@ -44,7 +47,8 @@ def handles_input_errors(command: Callable) -> Callable:
         try:
             return command(*args, **kwargs)
         except InputError as error:
-            console.print(f"[bold red]error:[/] {error}", highlight=False, soft_wrap=True)
+            console.print(f"[bold red]error:[/] {escape(str(error))}", highlight=False,
+                          soft_wrap=True)
             raise typer.Exit(2) from None
         except KeyboardInterrupt:
             if resumable:
@@ -74,6 +78,47 @@ def parse_numbers(text: str | None, count: int, option: str) -> tuple[float, ...
     if not all(math.isfinite(v) for v in values):
         raise InputError(option, "", f"numbers must be finite, got {text!r}")
     return values
+
+
+@contextlib.contextmanager
+def warnings_as_lines():
+    """Print each warning raised inside (a photo left out, a roll dropped) as one line on
+    stderr, never as a Python warning; also when the block fails, since they say why."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            yield caught
+        finally:
+            for warning in caught:
+                console.print(f"[yellow]warning:[/] {escape(str(warning.message))}",
+                              highlight=False, soft_wrap=True)
+
+
+def read_camera_source(path, camera_model: str | None = None, role: str = "initial",
+                       origin=None):
+    """Cameras from any source nbvplan reads (our JSON/CSV, a photo folder, COLMAP, OpenSfM,
+    Metashape, NeRF; told from the path), the readers' warnings printed as lines.
+
+    ``origin`` (a GeoOrigin): the local frame geotagged photos are put in (see
+    :func:`nbvplan.io.camera_sources.read_cameras`)."""
+    from nbvplan.io.camera_sources import read_cameras
+
+    intrinsics = parse_camera_model(camera_model)
+    with warnings_as_lines():
+        return read_cameras(path, intrinsics=intrinsics, role=role, origin=origin)
+
+
+def parse_origin(text: str | None):
+    """``"lat,lon,alt"`` -> GeoOrigin, checked; None stays None."""
+    from nbvplan.io.cameras import GeoOrigin
+
+    values = parse_numbers(text, 3, "--origin")
+    if values is None:
+        return None
+    try:
+        return GeoOrigin(*values)
+    except InputError as error:
+        raise InputError("--origin", error.field, error.message) from None
 
 
 def check_positive(value: int, option: str, minimum: int = 1) -> None:
@@ -124,6 +169,9 @@ EXACT_OPTION = typer.Option(
     False, "--exact", help="Score every candidate with exact ray queries (the reference path; "
     "slower). By default candidates above the mesh are scored from a per-scene sky table and "
     "the best few re-scored exactly.")
+ORIGIN_OPTION = typer.Option(
+    None, "--origin", help="LAT,LON,ALT (degrees, degrees, metres) of the mesh frame's origin, "
+    "for geotagged photos; default: the camera file's origin, else the first photo.")
 RESUME_OPTION = typer.Option(
     False, "--resume", help="Go on with an interrupted run of the same command, inputs and "
     "options in the same --out (its checkpoint.json), instead of starting over.")
@@ -131,4 +179,6 @@ CAMERA_MODEL_OPTION = typer.Option(
     None, "--camera-model", help="WIDTH_PX,HEIGHT_PX,HFOV_DEG of the camera, needed when "
     "--cameras is a pose CSV (name,x,y,z,pitch_deg,yaw_deg).")
 MESH_HELP = "Scene mesh (PLY, OBJ, STL or GLB), metres, the same frame as the cameras."
-CAMERAS_HELP = "Camera file (JSON, see README) or pose CSV with the cameras already placed."
+CAMERAS_HELP = ("The cameras already placed: our camera file (JSON, see README) or pose CSV, a "
+                "folder of DJI photos, a COLMAP model, an OpenDroneMap/OpenSfM project, a "
+                "Metashape .xml or a NeRF transforms.json (told from the path).")

@@ -27,17 +27,28 @@ FORMAT_VERSION = 1
 _READ_CHUNK = 1 << 20
 
 
-def input_fingerprint(command: str, files: Sequence[str | os.PathLike],
+def input_fingerprint(command: str, inputs: Sequence[str | os.PathLike],
                       options: Mapping[str, object]) -> str:
-    """SHA-256 (hex) of the command, the bytes of each input file and the options.
+    """SHA-256 (hex) of the command, each input and the options.
 
-    ``options`` must be JSON types; options that do not change the result (thread counts)
-    should be left out, so a run may resume with another.
+    An input file counts by its bytes; an input folder (photos, a COLMAP model) by the
+    relative path, size and modification time of every file in it, which tells a changed
+    folder without reading gigabytes of photos. ``options`` must be JSON types; options that
+    do not change the result (thread counts) should be left out, so a run may resume with
+    another.
     """
     digest = hashlib.sha256(command.encode())
-    for path in files:
-        digest.update(b"\0file\0")
+    for path in inputs:
+        path = Path(path)
         try:
+            if path.is_dir():
+                digest.update(b"\0folder\0")
+                for member in sorted(p for p in path.rglob("*") if p.is_file()):
+                    stat = member.stat()
+                    digest.update(f"{member.relative_to(path)}\0{stat.st_size}\0"
+                                  f"{stat.st_mtime_ns}\0".encode())
+                continue
+            digest.update(b"\0file\0")
             with open(path, "rb") as handle:
                 while chunk := handle.read(_READ_CHUNK):
                     digest.update(chunk)

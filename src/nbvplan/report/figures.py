@@ -136,3 +136,41 @@ def cameras_figure(points_w: np.ndarray, point_colors: np.ndarray,
     if title:
         ax.set_title(title)
     _save(fig, path)
+
+
+def coverage_figure(vertices_m: np.ndarray, faces: np.ndarray,
+                    counts: Mapping[str, np.ndarray], path: str | Path) -> None:
+    """Top-down pictures of the mesh coloured by camera count, side by side, on one scale
+    (blue few, red many), as the paper's coverage figure shows them.
+
+    Parameters
+    ----------
+    vertices_m : (N, 3) float, metres, mesh frame; faces : (F, 3) int
+    counts : title -> (N,) cameras seeing each vertex (e.g. "initial", "initial + selected")
+
+    Faces are drawn from the lowest up, so the picture shows what a camera straight above
+    would: the canopy over the ground beneath it.
+    """
+    plt = _pyplot()
+    from matplotlib.collections import PolyCollection
+
+    vertices_m = np.asarray(vertices_m, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    order = np.argsort(vertices_m[faces, 2].mean(axis=1), kind="stable")
+    polygons = vertices_m[faces[order]][:, :, :2]
+    top = max(max(float(np.max(c)) for c in counts.values()), 1.0)
+    fig, axes = plt.subplots(1, len(counts), figsize=(5.2 * len(counts), 5.0), squeeze=False)
+    for ax, (title, per_vertex) in zip(axes[0], counts.items(), strict=True):
+        face_counts = np.asarray(per_vertex, dtype=np.float64)[faces[order]].mean(axis=1)
+        collection = PolyCollection(polygons, array=face_counts, cmap="jet",
+                                    edgecolors="none", antialiased=False)
+        collection.set_clim(0.0, top)
+        ax.add_collection(collection)
+        ax.autoscale_view()
+        ax.set_aspect("equal")
+        seen = float(np.mean(np.asarray(per_vertex) > 0))
+        ax.set_title(f"{title}: {100 * seen:.1f} % of vertices seen")
+        ax.set_xlabel("x (m, east)")
+        ax.set_ylabel("y (m, north)")
+    fig.colorbar(collection, ax=list(axes[0]), label="cameras seeing the surface", shrink=0.8)
+    _save(fig, path)

@@ -1,0 +1,87 @@
+"""``nbvplan cameras ...``: camera files from drone photos and photogrammetry projects.
+
+The readers' warnings (a photo left out, a roll dropped, lens distortion ignored) are printed
+as one line each on stderr, never as Python warnings; bad input is one line and exit 2.
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+from pathlib import Path
+
+import typer
+from rich.markup import escape
+
+from nbvplan.cli_common import (
+    handles_input_errors,
+    out_console,
+    parse_camera_model,
+    parse_origin,
+    warnings_as_lines,
+)
+from nbvplan.errors import InputError
+
+
+class Role(StrEnum):
+    initial = "initial"
+    candidate = "candidate"
+
+
+SOURCE_ARGUMENT = typer.Argument(
+    ..., help="Where the cameras are: a folder of DJI photos, a COLMAP model folder (or its "
+    "project with sparse/0), an OpenDroneMap project or reconstruction.json, transforms.json "
+    "(NeRF), a Metashape camera .xml, or our own .json/.csv. The format is told from the path.")
+OUT_OPTION = typer.Option(..., "--out", help="Camera file to write (.json keeps everything; "
+                          ".csv keeps poses only).")
+ORIGIN_OPTION = typer.Option(
+    None, "--origin", help="LAT,LON,ALT (degrees, degrees, metres) of the local frame's origin. "
+    "Default: the source's own geo-reference (ODM: its mesh frame; OpenSfM: reference_lla), "
+    "else the first photo.")
+CAMERA_MODEL_OPTION = typer.Option(
+    None, "--camera-model", help="WIDTH_PX,HEIGHT_PX,HFOV_DEG of the camera, for photos without "
+    "a focal length, NeRF frames without intrinsics, and pose CSVs (which have none).")
+ROLE_OPTION = typer.Option(Role.initial, "--role", help="initial = photos already taken "
+                           "(seen by the planner); candidate = poses for select/brute force.")
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``cameras`` command group to ``app``."""
+    cameras_app = typer.Typer(help="Camera files from drone photos and photogrammetry "
+                              "projects.", no_args_is_help=True)
+    cameras_app.command("convert")(convert)
+    app.add_typer(cameras_app, name="cameras")
+
+
+@handles_input_errors
+def convert(
+    source: Path = SOURCE_ARGUMENT,
+    out: Path = OUT_OPTION,
+    origin: str = ORIGIN_OPTION,
+    role: Role = ROLE_OPTION,
+    camera_model: str = CAMERA_MODEL_OPTION,
+) -> None:
+    """Convert cameras from photos or a photogrammetry project into our camera file.
+
+    Example: nbvplan cameras convert flight1/ --out cameras.json
+    """
+    from nbvplan.io.camera_sources import detect_camera_format, read_cameras
+    from nbvplan.io.cameras import write_camera_file
+    from nbvplan.io.sfm_formats import SkippedCameraWarning
+
+    geo_origin = parse_origin(origin)
+    intrinsics = parse_camera_model(camera_model)
+    if out.suffix.lower() not in (".json", ".csv"):
+        raise InputError(str(out), "--out", "must end in .json or .csv")
+    kind = detect_camera_format(source)
+
+    with warnings_as_lines() as caught:
+        camera_file = read_cameras(source, intrinsics=intrinsics, role=role.value,
+                                   origin=geo_origin)
+    skipped = sum(w.message.count for w in caught if isinstance(w.message, SkippedCameraWarning))
+    write_camera_file(out, camera_file)
+    where = ""
+    if camera_file.origin is not None:
+        o = camera_file.origin
+        where = f"; origin {o.lat_deg:.7f}, {o.lon_deg:.7f}, {o.alt_m:.2f} m"
+    out_console.print(escape(f"{kind}: {len(camera_file.cameras)} cameras, {skipped} skipped; "
+                             f"wrote {out}{where}"), highlight=False, soft_wrap=True)
