@@ -119,3 +119,29 @@ def test_unwritable_output_folder(inputs, tmp_path):  # noqa: F811
         assert list(locked.iterdir()) == []
     finally:
         locked.chmod(0o700)
+
+
+BOMB = (b'<?xml version="1.0"?><!DOCTYPE x [<!ENTITY a "aaaaaaaaaa">'
+        + b"".join(b'<!ENTITY %c "&%c;&%c;&%c;&%c;&%c;&%c;&%c;&%c;&%c;&%c;">'
+                   % ((98 + i,) + (97 + i,) * 10) for i in range(8))
+        + b']><x:xmpmeta xmlns:x="adobe:ns:meta/">&i;</x:xmpmeta>')
+EXTERNAL = (b'<?xml version="1.0"?><!DOCTYPE x [<!ENTITY e SYSTEM "file:///etc/passwd">]>'
+            b'<x:xmpmeta xmlns:x="adobe:ns:meta/">&e;</x:xmpmeta>')
+
+
+@pytest.mark.parametrize("xmp", [BOMB, EXTERNAL], ids=["xml-bomb", "external-entity"])
+def test_hostile_xmp_in_the_only_photo(inputs, tmp_path, xmp):  # noqa: F811
+    from camera_formats import write_dji_jpeg
+
+    mesh, _ = inputs
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    write_dji_jpeg(photos / "DJI_0001.JPG", xmp, gps=(47.0, 8.0, 500.0))
+    out = tmp_path / "out"
+    result = run("plan", mesh, "--cameras", photos, "--out", out, *FAST)
+    assert result.exit_code == 2, result.output
+    lines = result.output.strip().splitlines()
+    warning, error = lines[0], lines[-1]
+    assert "DJI_0001.JPG" in warning and "passwd" not in result.output
+    assert error.startswith("error:") and "photos" in error and "Traceback" not in result.output
+    assert not out.exists()
