@@ -126,6 +126,11 @@ def export(
     mission = build_mission([r.camera for r in planned], [r.step for r in planned], route,
                             geo, altitude, scene, name=f"nbvplan {plan.stem}")
     write_mission(out, mission, fmt, autopilot, drone)
+    if autopilot == "ardupilot" and fmt in ("qgc", "wpl"):
+        # ArduCopter yaws by its WP_YAW_BEHAVIOR parameter, not by a waypoint's heading field.
+        console.print("[yellow]note:[/] ArduCopter does not fly a waypoint's heading field; "
+                      "the photos' headings follow its WP_YAW_BEHAVIOR setting, not the plan",
+                      highlight=False, soft_wrap=True)
     _print_summary(route, out, fmt)
 
 
