@@ -96,9 +96,7 @@ def plan(
     it planned and goes on with --resume. Example:
     nbvplan plan scene.ply --cameras cameras.json --views 20 --out plan/
     """
-    from nbvplan.io.cameras import write_camera_file
-    from nbvplan.io.checkpoint import input_fingerprint, rng_state, write_checkpoint
-    from nbvplan.io.plan_file import plan_camera_file
+    from nbvplan.io.checkpoint import input_fingerprint
     from nbvplan.optimize import EvolutionConfig, SearchBounds
     from nbvplan.planner import PlannerConfig, default_bounds, plan_views
 
@@ -132,15 +130,8 @@ def plan(
     names = free_view_names({r.camera.name for r in camera_file.cameras}, first_step, views)
     rng = np.random.default_rng(seed)
     done = resume_views(out_dir, "plan", fingerprint, rng, names) if resume else []
-    finished = list(done)
-
-    def save_progress(view) -> None:
-        finished.append(view)
-        write_camera_file(out_dir / "plan.json", plan_camera_file(
-            finished, camera_file.intrinsics, placed, camera_file.origin))
-        write_checkpoint(out_dir, "plan", fingerprint,
-                         {"views": [v.camera.name for v in finished], "rng": rng_state(rng)},
-                         complete=len(finished) == views)
+    progress_file = PlanProgress(out_dir, "plan", fingerprint, camera_file, placed, done, views,
+                                 rng)
 
     with progress_bars() as progress:
         view_task = progress.add_task("views", total=views, info="")
@@ -152,7 +143,7 @@ def plan(
             progress.update(gen_task, advance=1, info=f"max {stats.max_fitness:.4g}")
 
         def on_view(view) -> None:
-            save_progress(view)
+            progress_file.save(view)
             progress.update(view_task, advance=1, info=f"last fitness {view.fitness:.4g}")
 
         progress.update(view_task, advance=len(done))
@@ -180,6 +171,34 @@ def free_view_names(taken: set[str], first_step: int, views: int) -> list[str]:
         taken.add(name)
         names.append(name)
     return names
+
+
+class PlanProgress:
+    """What ``plan`` and ``select`` keep on disk as they go: ``plan.json`` with the views so
+    far and ``checkpoint.json`` with their names (and the random generator's state), both
+    rewritten atomically after every view, so ``--resume`` can go on from them."""
+
+    def __init__(self, out_dir: Path, command: str, fingerprint: str, camera_file, placed,
+                 done, total: int, rng=None):
+        self.out_dir, self.command, self.fingerprint = out_dir, command, fingerprint
+        self.camera_file, self.placed = camera_file, placed
+        self.finished = list(done)
+        self.total = total
+        self.rng = rng
+
+    def save(self, view) -> None:
+        from nbvplan.io.cameras import write_camera_file
+        from nbvplan.io.checkpoint import rng_state, write_checkpoint
+        from nbvplan.io.plan_file import plan_camera_file
+
+        self.finished.append(view)
+        write_camera_file(self.out_dir / "plan.json", plan_camera_file(
+            self.finished, self.camera_file.intrinsics, self.placed, self.camera_file.origin))
+        state = {"views": [v.camera.name for v in self.finished]}
+        if self.rng is not None:
+            state["rng"] = rng_state(self.rng)
+        write_checkpoint(self.out_dir, self.command, self.fingerprint, state,
+                         complete=len(self.finished) == self.total)
 
 
 def resume_views(out_dir: Path, command: str, fingerprint: str, rng, names: list[str]):
@@ -251,9 +270,8 @@ def select(
     """
     import dataclasses
 
-    from nbvplan.io.cameras import write_camera_file
-    from nbvplan.io.checkpoint import input_fingerprint, write_checkpoint
-    from nbvplan.io.plan_file import plan_camera_file, write_ranking_csv
+    from nbvplan.io.checkpoint import input_fingerprint
+    from nbvplan.io.plan_file import write_ranking_csv
     from nbvplan.planner import PlannerConfig, select_views
 
     check_seed(seed)
@@ -283,15 +301,11 @@ def select(
         index_of = {camera.name: i for i, camera in enumerate(pool)}
         done = [dataclasses.replace(view, candidate_index=index_of.get(view.camera.name))
                 for view in resume_views(out_dir, "select", fingerprint, None, [])]
-    finished = list(done)
+    progress_file = PlanProgress(out_dir, "select", fingerprint, camera_file, placed, done,
+                                 min(views, len(pool)))
 
     def on_view(view) -> None:
-        finished.append(view)
-        write_camera_file(out_dir / "plan.json", plan_camera_file(
-            finished, camera_file.intrinsics, placed, camera_file.origin))
-        write_checkpoint(out_dir, "select", fingerprint,
-                         {"views": [v.camera.name for v in finished]},
-                         complete=len(finished) == min(views, len(pool)))
+        progress_file.save(view)
         progress.update(task, advance=1, info=view.camera.name)
 
     with progress_bars() as progress:

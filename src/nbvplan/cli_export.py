@@ -22,6 +22,7 @@ from nbvplan.cli_common import (
     handles_input_errors,
     out_console,
     parse_numbers,
+    parse_origin,
 )
 from nbvplan.errors import InputError
 
@@ -88,7 +89,7 @@ def export(
     _check_choice(altitude, ALTITUDE_MODES, "--altitude")
     if altitude not in ALTITUDES_BY_FORMAT[fmt]:
         raise InputError("--altitude", "", f"{fmt} missions take relative altitudes only")
-    given_origin = _parse_origin(origin)
+    given_origin = parse_origin(origin)
     home_w = np.array(parse_numbers(home, 3, "--home") or (0.0, 0.0, 0.0))
     flight, safety = _configs(speed, battery_s, clearance, min_agl)
     if out.is_dir():
@@ -137,18 +138,6 @@ def export(
 def _check_choice(value: str, choices: tuple[str, ...], option: str) -> None:
     if value not in choices:
         raise InputError(option, "", f"must be one of {', '.join(choices)}; got {value!r}")
-
-
-def _parse_origin(text: str | None):
-    from nbvplan.io.cameras import GeoOrigin
-
-    numbers = parse_numbers(text, 3, "--origin")
-    if numbers is None:
-        return None
-    try:
-        return GeoOrigin(*numbers)
-    except InputError as error:
-        raise InputError("--origin", error.field, error.message) from None
 
 
 def _configs(speed, battery_s, clearance, min_agl):

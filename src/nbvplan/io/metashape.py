@@ -33,7 +33,7 @@ import defusedxml.ElementTree
 import numpy as np
 import pymap3d
 
-from nbvplan.camera import Camera, Intrinsics
+from nbvplan.camera import Intrinsics
 from nbvplan.errors import InputError
 from nbvplan.io.cameras import CameraFile, GeoOrigin
 from nbvplan.io.sfm_formats import (
@@ -41,7 +41,7 @@ from nbvplan.io.sfm_formats import (
     ConversionNotes,
     EnuFrame,
     camera_file_from,
-    camera_from_rotation,
+    cameras_from_rotations,
     located,
     nearest_rotation,
     pinhole_focal_px,
@@ -124,12 +124,7 @@ def read_metashape(path: str | os.PathLike, *, role: str = "initial",
             lat, lon, alt = pymap3d.ecef2geodetic(*centers_w[0])
             file_origin = GeoOrigin(float(lat), float(lon), float(alt))
         centers_w, rotations_w = EnuFrame(file_origin).from_ecef(centers_w, rotations_w)
-    cameras: list[Camera] = []
-    for name, center, rotation, k in zip(names, centers_w, rotations_w, intrinsics, strict=True):
-        try:
-            cameras.append(camera_from_rotation(rotation.T, center, k, name, source))
-        except InputError as error:
-            warn_skipped(error)
+    cameras = cameras_from_rotations(names, centers_w, rotations_w, intrinsics, source)
     notes.report()
     return camera_file_from(cameras, role, file_origin, source)
 

@@ -18,7 +18,6 @@ out.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from pathlib import Path
@@ -39,6 +38,7 @@ from nbvplan.io.sfm_formats import (
     nearest_rotation,
     pinhole_focal_px,
     positive_integer,
+    read_json_document,
     warn_skipped,
 )
 
@@ -123,14 +123,7 @@ def read_nerf(path: str | os.PathLike, *, intrinsics: Intrinsics | None = None,
 
 def _load(path: Path) -> dict:
     source = str(path)
-    try:
-        document = json.loads(path.read_bytes().decode("utf-8-sig"))
-    except OSError as exc:
-        raise InputError(source, "file", f"cannot read ({exc.strerror or exc})") from None
-    except UnicodeDecodeError:
-        raise InputError(source, "file", "not UTF-8 text") from None
-    except (ValueError, RecursionError) as exc:
-        raise InputError(source, "json", f"invalid JSON ({str(exc)[:80]})") from None
+    document = read_json_document(path)
     if not isinstance(document, dict):
         raise InputError(source, "top level", "must be an object with frames")
     return document

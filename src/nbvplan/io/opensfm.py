@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nbvplan.camera import Camera, Intrinsics
+from nbvplan.camera import Intrinsics
 from nbvplan.errors import InputError
 from nbvplan.io.cameras import CameraFile, GeoOrigin
 from nbvplan.io.sfm_formats import (
@@ -51,12 +51,13 @@ from nbvplan.io.sfm_formats import (
     EnuFrame,
     UtmGridFrame,
     camera_file_from,
-    camera_from_rotation,
+    cameras_from_rotations,
     ecef_from_enu,
     finite_number,
     located,
     pinhole_focal_px,
     positive_integer,
+    read_json_document,
     read_odm_georeference,
     rotation_from_axis_angle,
     short_repr,
@@ -157,12 +158,7 @@ def read_opensfm(path: str | os.PathLike, *, role: str = "initial",
     if frame is not None:
         centers_w, rotations = frame.from_ecef(*ecef_from_enu(centers_w, rotations, reference))
         file_origin = frame.geo_origin
-    cameras: list[Camera] = []
-    for name, center, rotation, k in zip(names, centers_w, rotations, intrinsics, strict=True):
-        try:
-            cameras.append(camera_from_rotation(rotation.T, center, k, name, source))
-        except InputError as error:
-            warn_skipped(error)
+    cameras = cameras_from_rotations(names, centers_w, rotations, intrinsics, source)
     notes.report()
     return camera_file_from(cameras, role, file_origin, source)
 
@@ -182,14 +178,7 @@ def _target_frame(reference: GeoOrigin | None, origin: GeoOrigin | None,
 
 def _first_reconstruction(path: Path) -> dict:
     source = str(path)
-    try:
-        document = json.loads(path.read_bytes().decode("utf-8-sig"))
-    except OSError as exc:
-        raise InputError(source, "file", f"cannot read ({exc.strerror or exc})") from None
-    except UnicodeDecodeError:
-        raise InputError(source, "file", "not UTF-8 text") from None
-    except (ValueError, RecursionError) as exc:  # bad JSON, or nested or numbered absurdly
-        raise InputError(source, "json", f"invalid JSON ({str(exc)[:80]})") from None
+    document = read_json_document(path)
     if isinstance(document, dict):
         document = [document]
     if not isinstance(document, list) or not document or not isinstance(document[0], dict):

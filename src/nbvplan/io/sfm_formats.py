@@ -29,6 +29,7 @@ function.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import re
@@ -167,6 +168,39 @@ def nearest_rotation(matrix) -> np.ndarray:
         raise InputError("", "rotation", "is not a rotation (scaled, sheared or mirrored)")
     u, _, vt = np.linalg.svd(m)
     return u @ vt
+
+
+def read_json_document(path: str | os.PathLike) -> object:
+    """The parsed JSON of a third-party file (a BOM allowed); InputError naming the file."""
+    source = str(path)
+    try:
+        return json.loads(Path(path).read_bytes().decode("utf-8-sig"))
+    except OSError as exc:
+        raise InputError(source, "file", f"cannot read ({exc.strerror or exc})") from None
+    except UnicodeDecodeError:
+        raise InputError(source, "file", "not UTF-8 text") from None
+    except (ValueError, RecursionError) as exc:  # bad JSON, or nested or numbered absurdly
+        raise InputError(source, "json", f"invalid JSON ({str(exc)[:80]})") from None
+
+
+def cameras_from_rotations(names, centers_w, rotations_world_from_cam, intrinsics,
+                           source: str) -> list[Camera]:
+    """Our cameras from world-from-camera rotations (OpenCV camera axes) and centres; a
+    camera that cannot be converted is left out with a warning.
+
+    Parameters
+    ----------
+    names : (N,) str; centers_w : (N, 3) metres, world frame
+    rotations_world_from_cam : (N, 3, 3); intrinsics : (N,) Intrinsics
+    """
+    cameras: list[Camera] = []
+    for name, center, rotation, k in zip(names, centers_w, rotations_world_from_cam,
+                                         intrinsics, strict=True):
+        try:
+            cameras.append(camera_from_rotation(rotation.T, center, k, name, source))
+        except InputError as error:
+            warn_skipped(error)
+    return cameras
 
 
 def camera_from_rotation(rotation_cam_from_world, center_w, intrinsics: Intrinsics, name: str,
