@@ -1,4 +1,4 @@
-"""Wall time and peak memory of a plan: the default (sky-table) search against the exact one.
+"""Wall time and peak memory of a plan: the default (sampled) search against the exact one.
 
 Both paths run on the same forest, one after the other in child processes forked from this one
 (so each reports its own peak resident memory), and the ratio is printed. The exact path is the
@@ -40,7 +40,9 @@ def one_plan(forest_name: str, fitness: str, exact: bool, views: int, seed: int,
     wall = time.perf_counter() - start
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     newly = sum(v.n_newly_seen for v in plan.views)
-    queue.put((wall, peak_mb, plan.views[-1].fitness, newly, forest.scene.n_faces, plan.search))
+    reached = (sum(v.fitness for v in plan.views) if fitness == "visibility"
+               else plan.views[-1].fitness)
+    queue.put((wall, peak_mb, reached, newly, forest.scene.n_faces, plan.search))
 
 
 def measure(*args):
@@ -60,20 +62,22 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     forests = ["default", "benchmark"] if args.forest == "both" else [args.forest]
-    print(f"{args.views}-view plans; wall time includes building the sky table")
+    print(f"{args.views}-view plans; wall time includes building the sky table; 'J' is the "
+          "exact fitness the views reached (J_v: sum of the views' gains; J_d: the last value)")
     print(f"{'forest':>9} {'fitness':>10} {'path':>9} {'faces':>7} {'wall s':>8} "
-          f"{'peak MB':>8} {'last J':>12} {'new verts':>9}")
+          f"{'peak MB':>8} {'J':>12} {'new verts':>9}")
     for forest in forests:
         for fitness in args.fitness.split(","):
             rows = {}
             for exact in (False, True):
-                wall, peak, last, newly, faces, search = measure(forest, fitness, exact,
-                                                                 args.views, args.seed)
-                rows[exact] = wall
+                wall, peak, reached, newly, faces, search = measure(forest, fitness, exact,
+                                                                    args.views, args.seed)
+                rows[exact] = (wall, reached)
                 print(f"{forest:>9} {fitness:>10} {search:>9} {faces:>7} {wall:>8.1f} "
-                      f"{peak:>8.0f} {last:>12.1f} {newly:>9}")
+                      f"{peak:>8.0f} {reached:>12.1f} {newly:>9}", flush=True)
             print(f"{'':>9} {'':>10} speed-up of the default path: "
-                  f"{rows[True] / rows[False]:.1f}x")
+                  f"{rows[True][0] / rows[False][0]:.1f}x; its J / the exact path's J: "
+                  f"{rows[False][1] / rows[True][1]:.3f}", flush=True)
 
 
 if __name__ == "__main__":
