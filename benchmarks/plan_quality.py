@@ -23,15 +23,20 @@ from nbvplan.sim.study import StudyConfig, make_forest, run_study
 from nbvplan.visibility import VertexVisibility
 
 
-def initial_log_det(config: StudyConfig, run: int) -> float:
-    """Sum log det of the information of the run's initial cameras (J_d before planning)."""
-    forest = make_forest(config, run)
-    initial = initial_nadir_cameras(forest, default_intrinsics(), config.nadir_altitude_m)
-    visibility = VertexVisibility(forest.scene)
+def placed_log_det(scene, cameras) -> float:
+    """Sum log det of the information of ``cameras`` on ``scene`` (J_d before planning)."""
+    visibility = VertexVisibility(scene)
     state = CoverageState(visibility.points_w)
-    for camera, seen in zip(initial, visibility.visible_batch(initial), strict=True):
+    for camera, seen in zip(cameras, visibility.visible_batch(cameras), strict=True):
         state.add_view(camera, seen)
     return state.total_log_det
+
+
+def initial_log_det(config: StudyConfig, run: int) -> float:
+    """J_d of the run's initial cameras."""
+    forest = make_forest(config, run)
+    initial = initial_nadir_cameras(forest, default_intrinsics(), config.nadir_altitude_m)
+    return placed_log_det(forest.scene, initial)
 
 
 def reached_fitness(method: str, fitness: tuple[float, ...], before: float) -> float:

@@ -16,6 +16,7 @@ import resource
 import time
 
 import numpy as np
+from plan_quality import placed_log_det
 
 from nbvplan.planner import PlannerConfig, default_bounds, plan_views
 from nbvplan.sim import (
@@ -41,7 +42,7 @@ def one_plan(forest_name: str, fitness: str, exact: bool, views: int, seed: int,
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     newly = sum(v.n_newly_seen for v in plan.views)
     reached = (sum(v.fitness for v in plan.views) if fitness == "visibility"
-               else plan.views[-1].fitness)
+               else plan.views[-1].fitness - placed_log_det(forest.scene, initial))
     queue.put((wall, peak_mb, reached, newly, forest.scene.n_faces, plan.search))
 
 
@@ -63,7 +64,8 @@ def main() -> None:
     args = parser.parse_args()
     forests = ["default", "benchmark"] if args.forest == "both" else [args.forest]
     print(f"{args.views}-view plans; wall time includes building the sky table; 'J' is the "
-          "exact fitness the views reached (J_v: sum of the views' gains; J_d: the last value)")
+          "exact fitness the views reached (J_v: sum of the views' gains; J_d: gain over the "
+          "initial cameras)")
     print(f"{'forest':>9} {'fitness':>10} {'path':>9} {'faces':>7} {'wall s':>8} "
           f"{'peak MB':>8} {'J':>12} {'new verts':>9}")
     for forest in forests:
