@@ -631,7 +631,7 @@ def demo(
 
 
 # Command groups that live in their own modules; each adds its commands to the app.
-for _module in ("nbvplan.cli_cameras", "nbvplan.cli_export"):
+for _module in ("nbvplan.cli_cameras", "nbvplan.cli_export", "nbvplan.cli_report"):
     importlib.import_module(_module).register(app)
 
 
