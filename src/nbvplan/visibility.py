@@ -301,8 +301,8 @@ class SkyTable:
     returns the estimated probability that the vertex is visible, not a yes/no.
 
     Rows are cast on demand by :meth:`ensure`, for the vertices a search asks about only, and
-    stored compactly: a 2-million-vertex mesh whose search looks at 8,192 of them holds 8,192
-    rows (8 MB at G = 32), not 2 million.
+    stored compactly: a 2-million-vertex mesh whose search looks at 16,384 of them holds 16,384
+    rows (17 MB at G = 32), not 2 million.
     """
 
     def __init__(self, scene: Scene, grid: int = DEFAULT_SKY_GRID):
