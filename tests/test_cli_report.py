@@ -14,10 +14,9 @@ from typer.testing import CliRunner
 
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.cli import app
-from nbvplan.cli_report import study_config_from_results
 from nbvplan.io.cameras import CameraFile, CameraRecord, read_camera_file, write_camera_file
 from nbvplan.io.mesh import write_ply
-from nbvplan.io.study_file import read_results_json
+from nbvplan.io.study_file import read_results_json, read_study_config
 from nbvplan.scene import FaceLabel
 from nbvplan.sim.render import LABEL_RGB
 from nbvplan.sim.study import make_forest
@@ -153,7 +152,7 @@ def test_default_face_limit_is_the_report_modules():
 
 
 def test_study_config_is_rebuilt_exactly(study_folder):
-    config = study_config_from_results(study_folder / "results.json")
+    config = read_study_config(study_folder / "results.json")
     (run0,) = read_results_json(study_folder / "results.json", config)
     assert make_forest(config, 0).scene.n_faces == run0.n_faces
 

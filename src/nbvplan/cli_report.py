@@ -23,7 +23,6 @@ Where the page's content comes from:
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -43,7 +42,6 @@ from nbvplan.errors import InputError
 if TYPE_CHECKING:  # the command imports the core lazily, so that --help stays quick
     from nbvplan.report.html import ReportCamera, ViewSet
     from nbvplan.scene import Scene
-    from nbvplan.sim.study import StudyConfig
 
 RENDER_SCALE = 0.25
 """Renders in the page are this fraction of each camera's image size (160 x 120 for the
@@ -169,12 +167,12 @@ def _plan_folder(folder: Path, mesh: Path | None) -> _FolderContent:
 def _study_folder(folder: Path, mesh: Path | None) -> _FolderContent:
     """Run 0 (the first finished run) of a ``simulate``/``demo`` folder, its forest regenerated
     from the study's configuration unless ``--mesh`` is given."""
-    from nbvplan.io.study_file import read_results_json
+    from nbvplan.io.study_file import read_results_json, read_study_config
     from nbvplan.report.html import ReportCamera, ViewSet
     from nbvplan.sim.study import make_forest
 
     results_path = folder / "results.json"
-    config = study_config_from_results(results_path)
+    config = read_study_config(results_path)
     runs = read_results_json(results_path, config)
     if not runs:
         raise InputError(str(results_path), "runs", "no run has finished yet")
@@ -216,43 +214,6 @@ def _study_folder(folder: Path, mesh: Path | None) -> _FolderContent:
         title=f"nbvplan study: {folder.resolve().name}", scene=scene, initial=initial,
         view_sets=tuple(view_sets), render_scene=render_scene,
         face_target_ids=face_target_ids, mesh_source=mesh_source)
-
-
-def study_config_from_results(path: Path) -> StudyConfig:
-    """The :class:`~nbvplan.sim.study.StudyConfig` a ``results.json`` was written with (the
-    inverse of the ``config`` entry that :func:`nbvplan.io.study_file.study_json` writes).
-
-    Raises
-    ------
-    InputError
-        Naming the file and ``config``: unreadable, or a configuration this version cannot build.
-    """
-    from nbvplan.optimize import EvolutionConfig
-    from nbvplan.sim.forest import ForestConfig
-    from nbvplan.sim.study import StudyConfig
-
-    source = str(path)
-    try:
-        payload = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(source, "", f"cannot read the study's results ({exc})") from None
-    config = payload.get("config") if isinstance(payload, dict) else None
-    if not isinstance(config, dict):
-        raise InputError(source, "config", "missing; not a results.json of nbvplan simulate")
-
-    def tuples(mapping: dict) -> dict:
-        # JSON has lists where the configuration has tuples (ranges, sizes, methods).
-        return {k: tuple(v) if isinstance(v, list) else v for k, v in mapping.items()}
-
-    try:
-        top = tuples({k: v for k, v in config.items() if k not in ("forest", "evolution")})
-        return StudyConfig(**top, forest=ForestConfig(**tuples(config["forest"])),
-                           evolution=EvolutionConfig(**config["evolution"]))
-    except InputError as error:
-        raise InputError(source, f"config.{error.field}", error.message) from None
-    except (KeyError, TypeError, ValueError) as exc:
-        raise InputError(source, "config", f"cannot rebuild the study's configuration ({exc})"
-                         ) from None
 
 
 def _with_coverage(content: _FolderContent, progress) -> _FolderContent:

@@ -94,6 +94,42 @@ def read_results_json(path: str | Path, config: StudyConfig) -> list[RunResult]:
         raise InputError(source, "runs", f"malformed ({exc})") from None
 
 
+def read_study_config(path: str | Path) -> StudyConfig:
+    """The :class:`~nbvplan.sim.study.StudyConfig` a ``results.json`` was written with (the
+    inverse of the ``config`` entry that :func:`nbvplan.io.study_file.study_json` writes).
+
+    Raises
+    ------
+    InputError
+        Naming the file and ``config``: unreadable, or a configuration this version cannot build.
+    """
+    from nbvplan.optimize import EvolutionConfig
+    from nbvplan.sim.forest import ForestConfig
+
+    source = str(path)
+    try:
+        payload = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(source, "", f"cannot read the study's results ({exc})") from None
+    config = payload.get("config") if isinstance(payload, dict) else None
+    if not isinstance(config, dict):
+        raise InputError(source, "config", "missing; not a results.json of nbvplan simulate")
+
+    def tuples(mapping: dict) -> dict:
+        # JSON has lists where the configuration has tuples (ranges, sizes, methods).
+        return {k: tuple(v) if isinstance(v, list) else v for k, v in mapping.items()}
+
+    try:
+        top = tuples({k: v for k, v in config.items() if k not in ("forest", "evolution")})
+        return StudyConfig(**top, forest=ForestConfig(**tuples(config["forest"])),
+                           evolution=EvolutionConfig(**config["evolution"]))
+    except InputError as error:
+        raise InputError(source, f"config.{error.field}", error.message) from None
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(source, "config", f"cannot rebuild the study's configuration ({exc})"
+                         ) from None
+
+
 def _run_from_json(entry: dict, intrinsics) -> RunResult:
     def cameras(items) -> tuple[Camera, ...]:
         return tuple(Camera(c["position_m"], c["pitch_deg"], c["yaw_deg"], intrinsics,
