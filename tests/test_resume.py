@@ -49,7 +49,9 @@ def test_plan_killed_mid_run_resumes_to_the_uninterrupted_plan(inputs, tmp_path)
             break
     done = views_in_checkpoint(killed)
     assert 1 <= done < views, "the run was not caught mid-way"
-    assert len(planned(killed / "plan.json")) == done  # what is on disk is whole
+    # What is on disk is whole: plan.json is written before the checkpoint, so a kill between
+    # the two leaves it one view ahead, which the resumed run plans again.
+    assert len(planned(killed / "plan.json")) in (done, done + 1)
     resumed = subprocess.run(plan_command(mesh, cams, killed, views, "--resume"),
                              capture_output=True, text=True)
     assert resumed.returncode == 0, resumed.stderr
@@ -87,7 +89,8 @@ def test_ctrl_c_says_how_to_resume(inputs, tmp_path):  # noqa: F811
         pytest.skip("the run finished before the interrupt arrived")
     assert process.returncode == 130
     assert "--resume" in stderr and "Traceback" not in stderr
-    assert len(planned(out / "plan.json")) == views_in_checkpoint(out) >= 1
+    done = views_in_checkpoint(out)
+    assert done >= 1 and len(planned(out / "plan.json")) in (done, done + 1)
 
 
 def test_select_resumes_after_its_first_pick(inputs, tmp_path):  # noqa: F811

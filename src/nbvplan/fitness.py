@@ -180,27 +180,14 @@ class CoverageState:
             ``visibility``'s vertices in its cell order; None when ``visibility`` covers this
             state's vertices one to one
 
-        One compiled pass (:func:`nbvplan.kernels.sky_fitness`) does the frustum test, the
-        bilinear lookup and the weighted sum; it equals :meth:`fitness` with the weights of
+        One compiled pass (:func:`nbvplan.kernels.sky_fitness_batch`) does the frustum test,
+        the bilinear lookup and the weighted sum; it equals :meth:`fitness` with the weights of
         :meth:`VertexVisibility.estimated_visible`.
         """
-        from nbvplan.kernels import GEOMETRY, VISIBILITY
-        from nbvplan.kernels import sky_fitness as kernel
-        from nbvplan.visibility import MIN_DEPTH_M
-
-        if kind not in FITNESS_KINDS:
-            raise InputError("", "fitness", f"must be one of {', '.join(FITNESS_KINDS)}, "
-                             f"got {kind!r}")
-        if state_index is None:
-            state_index = visibility.sorted_subset_index
-        rows, normals = visibility.cull(camera)
-        total, _ = kernel(rows, visibility.sorted_points_w, state_index,
-                          sky.rows(visibility.sorted_vertex_ids), camera.center_w, normals,
-                          MIN_DEPTH_M, sky.clear.reshape(-1), sky.grid,
-                          VISIBILITY if kind == "visibility" else GEOMETRY, self.alpha,
-                          self.information, self.log_det, camera.rotation_cam_from_world,
-                          camera.intrinsics.focal_px, self.prior.eps)
-        return total + self.baseline(kind)
+        return float(self.sky_fitness_poses(kind, camera.center_w[None],
+                                            camera.rotation_cam_from_world[None],
+                                            camera.intrinsics, visibility, sky,
+                                            state_index)[0])
 
     def sky_fitness_poses(self, kind: str, centres_w: np.ndarray,
                           rotations_cam_from_world: np.ndarray, intrinsics: Intrinsics,
@@ -230,11 +217,13 @@ class CoverageState:
             state_index = visibility.sorted_subset_index
         centres = np.ascontiguousarray(centres_w, dtype=np.float64)
         rotations = np.ascontiguousarray(rotations_cam_from_world, dtype=np.float64)
+        cells = visibility.cells
         out = np.zeros(len(centres))
         sky_fitness_batch(visibility.sorted_points_w, state_index,
-                          sky.rows(visibility.sorted_vertex_ids), centres,
+                          sky.rows(visibility.sorted_vertex_ids), cells.start, cells.stop,
+                          cells.centres, cells.radii, centres,
                           np.ascontiguousarray(frustum_normals(rotations, intrinsics)),
-                          rotations, MIN_DEPTH_M, sky.clear.reshape(-1), sky.grid,
+                          rotations, MIN_DEPTH_M, sky.packed.reshape(-1), sky.row_bytes, sky.grid,
                           VISIBILITY if kind == "visibility" else GEOMETRY, self.alpha,
                           self.information, self.log_det, intrinsics.focal_px, self.prior.eps,
                           out)

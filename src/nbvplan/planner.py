@@ -34,8 +34,9 @@ held over the 30 m area and 98 with 15 m of margin; ground-only J_v 69 and 99.""
 DEFAULT_SEARCH_VERTICES = 16384
 """Vertices the default search scores each candidate on. The error of a sampled sum shrinks
 with the sample's size, not the mesh's, so one size serves meshes of 40 thousand and 2 million
-vertices. On the 6 forests of benchmarks/plan_quality.py, 8192 reached 99.5 % (J_v) and 98.8 %
-(J_d) of the exact search's fitness, 16384 reached 100.3 % and 99.9 %."""
+vertices. On the 6 forests of benchmarks/plan_quality.py (sky table G = 32), 8192 reached
+99.5 % (J_v) and 98.8 % (J_d) of the exact search's fitness, 12288 100.0 % and 99.5 %, 16384
+100.3 % and 99.9 %."""
 
 DEFAULT_CLEARANCE_M = 5.0
 """Default safe band: from this far above the highest point of the mesh ..."""

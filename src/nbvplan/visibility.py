@@ -29,9 +29,11 @@ MIN_DEPTH_M = 1e-3
 CELL_SIZE_M = 2.0
 """Edge of the cubic cells that the frustum cull rejects wholesale."""
 
-DEFAULT_SKY_GRID = 32
+DEFAULT_SKY_GRID = 24
 """Sky table resolution: G x G octahedral direction bins over the upper hemisphere (about
-4.5 degrees across a bin at G = 32)."""
+6 degrees across a bin at G = 24). On the 6 forests of benchmarks/plan_quality.py, G = 24
+planned as well as G = 32 (99.8 % against 99.9 % of the exact search's J_d) for 56 % of
+the rays."""
 
 SKY_RAY_START_M = 3e-3
 """Sky rays start this far from their vertex, clear of the vertex's own faces (the exact
@@ -105,16 +107,11 @@ class VertexVisibility:
         return rows, np.concatenate([self._sorted_points_w[inside_rows] - camera.center_w,
                                      offsets[inside]])
 
-    def cull(self, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
-        """Rows that may be in view (cells not wholly outside the frustum) and the frustum's
-        (5, 3) inward normals, for kernels that finish the per-vertex test themselves.
-
-        Rows index :attr:`sorted_points_w`, :attr:`sorted_subset_index` and
-        :attr:`sorted_vertex_ids`.
-        """
-        normals = _frustum_normals(camera)
-        inside_rows, boundary_rows = self._cells.classify(camera.center_w, normals)
-        return np.concatenate([inside_rows, boundary_rows]), normals
+    @property
+    def cells(self) -> _CellIndex:
+        """The cell index: ``start``, ``stop`` (rows of each cell in the cell-ordered arrays),
+        ``centres`` and ``radii`` (bounding spheres), for kernels that cull cells themselves."""
+        return self._cells
 
     @property
     def sorted_points_w(self) -> np.ndarray:
@@ -302,7 +299,7 @@ class SkyTable:
 
     Rows are cast on demand by :meth:`ensure`, for the vertices a search asks about only, and
     stored compactly: a 2-million-vertex mesh whose search looks at 16,384 of them holds 16,384
-    rows (17 MB at G = 32), not 2 million.
+    rows of 72 bytes (1.2 MB at G = 24), not 2 million.
     """
 
     def __init__(self, scene: Scene, grid: int = DEFAULT_SKY_GRID):
@@ -312,15 +309,25 @@ class SkyTable:
         self.grid = grid
         self.row_of_vertex = np.full(scene.n_vertices, -1, dtype=np.int64)
         """(N,) int64: the table row of each mesh vertex, -1 where not cast yet."""
-        self.clear = np.zeros((0, grid, grid), dtype=bool)
-        """(R, G, G) bool: True where the ray from row r's vertex to bin (i, j)'s centre is
-        clear."""
+        self.row_bytes = (grid * grid + 7) // 8
+        """Bytes per row: one bit per bin, bin (i, j) is bit ``i * G + j`` (little-endian)."""
+        self.packed = np.zeros((0, self.row_bytes), dtype=np.uint8)
+        """(R, row_bytes) uint8: the rows, 8 bins a byte, so a lookup touches one cache line
+        and 16 384 rows fit in 1.2 MB at G = 24."""
         self._lock = threading.Lock()
 
     @property
     def n_rows(self) -> int:
         """How many vertices have been cast."""
-        return len(self.clear)
+        return len(self.packed)
+
+    @property
+    def clear(self) -> np.ndarray:
+        """(R, G, G) bool: True where the ray from row r's vertex to bin (i, j)'s centre is
+        clear (unpacked; for inspection and the numpy reference path)."""
+        g = self.grid
+        bits = np.unpackbits(self.packed, axis=1, count=g * g, bitorder="little")
+        return bits.reshape(-1, g, g).astype(bool)
 
     @staticmethod
     def bin_directions(grid: int) -> np.ndarray:
@@ -341,22 +348,27 @@ class SkyTable:
             if len(todo) == 0:
                 return
             directions = self.bin_directions(self.grid).reshape(-1, 3)
-            points = self.scene.vertices_m
+            n_bins = len(directions)
+            # In the engine's float32 frame from the start: numpy work here holds the GIL, so
+            # the less of it, the better the threads scale.
+            tiled = np.tile(directions.astype(np.float32), (chunk, 1))
+            lift = (SKY_RAY_START_M * directions).astype(np.float32)
+            points_e = self.scene.to_engine_frame(self.scene.vertices_m[todo])
             first = self.n_rows
-            fresh = np.zeros((len(todo), self.grid * self.grid), dtype=bool)
+            fresh = np.zeros((len(todo), self.row_bytes), dtype=np.uint8)
 
             def work(start: int) -> None:
-                ids = todo[start:start + chunk]
-                origins = points[ids][:, None, :] + SKY_RAY_START_M * directions[None]
-                faces, _ = self.scene.cast_rays(origins.reshape(-1, 3),
-                                                np.tile(directions, (len(ids), 1)))
-                fresh[start:start + len(ids)] = (faces < 0).reshape(len(ids), -1)
+                stop = min(start + chunk, len(todo))
+                origins = (points_e[start:stop, None, :] + lift[None]).reshape(-1, 3)
+                blocked = self.scene.engine_rays_blocked(origins,
+                                                         tiled[:(stop - start) * n_bins])
+                fresh[start:stop] = np.packbits(~blocked.reshape(stop - start, n_bins), axis=1,
+                                                bitorder="little")
 
             threads = default_thread_count() if n_threads is None else max(1, n_threads)
             with single_threaded_blas(), ThreadPoolExecutor(max_workers=threads) as pool:
                 list(pool.map(work, range(0, len(todo), chunk)))
-            self.clear = np.concatenate(
-                [self.clear, fresh.reshape(len(todo), self.grid, self.grid)])
+            self.packed = np.concatenate([self.packed, fresh])
             self.row_of_vertex[todo] = np.arange(first, first + len(todo))
 
     def rows(self, vertex_ids: np.ndarray) -> np.ndarray:
@@ -386,9 +398,12 @@ class SkyTable:
         i0 = np.minimum(x.astype(np.int64), g - 2)
         j0 = np.minimum(y.astype(np.int64), g - 2)
         fx, fy = x - i0, y - j0
-        # Flat indices into the (R * G * G) table: one take per corner, no 3-D fancy indexing.
-        flat = self.clear.reshape(-1)
-        base = rows * (g * g) + i0 * g + j0
-        low = flat.take(base) * (1 - fy) + flat.take(base + 1) * fy
-        high = flat.take(base + g) * (1 - fy) + flat.take(base + g + 1) * fy
+        flat = self.packed.reshape(-1)
+
+        def bin_clear(k: np.ndarray) -> np.ndarray:  # bit k of each row, as 0.0 or 1.0
+            return ((flat.take(rows * self.row_bytes + (k >> 3)) >> (k & 7)) & 1).astype(float)
+
+        k = i0 * g + j0
+        low = bin_clear(k) * (1 - fy) + bin_clear(k + 1) * fy
+        high = bin_clear(k + g) * (1 - fy) + bin_clear(k + g + 1) * fy
         return low * (1 - fx) + high * fx
