@@ -166,9 +166,10 @@ def check_seed(seed: int) -> None:
 
 
 EXACT_OPTION = typer.Option(
-    False, "--exact", help="Score every candidate with exact ray queries (the reference path; "
-    "slower). By default candidates above the mesh are scored from a per-scene sky table and "
-    "the best few re-scored exactly.")
+    False, "--exact", help="Score every candidate with exact ray queries to every vertex (the "
+    "reference path; about 10x slower). By default candidates are scored on a sample of "
+    "16384 vertices (from a per-scene sky table when above the mesh) and the best few "
+    "re-scored exactly.")
 ORIGIN_OPTION = typer.Option(
     None, "--origin", help="LAT,LON,ALT (degrees, degrees, metres) of the mesh frame's origin, "
     "for geotagged photos; default: the camera file's origin, else the first photo.")

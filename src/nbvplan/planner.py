@@ -61,9 +61,10 @@ class PlannerConfig:
     n_threads: int | None = None
     """Threads over the candidates of a batch; None = every core."""
     exact: bool = False
-    """Score every candidate of the search with exact ray queries (the reference path). When
-    False and the whole pose box lies above the mesh, the search scores candidates with the
-    scene's sky table instead and re-scores its finalists exactly; otherwise it is exact."""
+    """Score every candidate of the search with exact ray queries to every vertex (the
+    reference path). When False, the search scores candidates on a sample of
+    ``search_vertices`` vertices (from the scene's sky table when the whole pose box lies above
+    the mesh, else by ray queries) and re-scores its finalists exactly."""
     sky_grid: int = DEFAULT_SKY_GRID
     """Direction bins per side of the sky table (G x G rays per vertex, once per scene)."""
     finalists: int = 8
