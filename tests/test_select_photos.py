@@ -69,3 +69,39 @@ def test_select_prefers_oblique_photos_to_redundant_nadir_ones(tmp_path):
     assert before.n_faces == forest.scene.n_faces
     assert (out / "coverage.png").stat().st_size > 20_000
     assert "with the selected photos" in result.output
+
+
+def test_photos_next_to_an_opendronemap_mesh_land_in_its_utm_grid_frame(tmp_path):
+    from conftest import grid_plane
+
+    from nbvplan.io.cameras import read_camera_file
+    from nbvplan.io.sfm_formats import UtmGridFrame
+
+    frame = UtmGridFrame(zone=32, north=True, easting_offset_m=424000.0,
+                         northing_offset_m=5207000.0)
+    (tmp_path / "odm_georeferencing").mkdir()
+    (tmp_path / "odm_georeferencing" / "coords.txt").write_text("WGS84 UTM 32N\n424000 5207000\n")
+    photos = tmp_path / "images"
+    photos.mkdir()
+    spots = [(47.0, 8.0), (47.0002, 8.0003)]
+    for i, (lat, lon) in enumerate(spots):
+        xmp = dji_xmp(dji_attributes(lat, lon, 530.0, -90.0, 0.0, CalibratedFocalLength="45.7",
+                                     CalibratedOpticalCenterX="32",
+                                     CalibratedOpticalCenterY="24"))
+        write_dji_jpeg(photos / f"DJI_{i:04d}.JPG", xmp, size=PHOTO_SIZE)
+    positions, headings = frame.from_geodetic(*np.transpose(spots), [530.0, 530.0], [0.0, 0.0])
+    centre = positions[:, :2].mean(axis=0)
+    (tmp_path / "odm_texturing").mkdir()
+    mesh = tmp_path / "odm_texturing" / "odm_textured_model_geo.ply"
+    vertices, faces = grid_plane(*(centre - 40), *(centre + 40), 4.0, z=500.0)
+    write_ply(mesh, vertices, faces)
+
+    out = tmp_path / "plan"
+    result = run("plan", mesh, "--cameras", photos, "--views", 1, "--population", 6,
+                 "--generations", 1, "--out", out)
+    assert result.exit_code == 0, result.output
+    initial = [r.camera for r in read_camera_file(out / "plan.json").cameras
+               if r.role == "initial"]
+    np.testing.assert_allclose([c.position_m for c in initial], positions, atol=1e-6)
+    np.testing.assert_allclose([c.yaw_deg for c in initial], headings, atol=1e-9)
+    assert abs(headings[0]) > 0.3  # grid north is not true north here: the turn was applied

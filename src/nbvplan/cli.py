@@ -49,12 +49,18 @@ app = typer.Typer(
 def load_inputs(mesh: Path, cameras: Path, camera_model: str | None = None,
                 origin: str | None = None):
     """Mesh and cameras (any source :func:`read_camera_source` reads), validated (both raise
-    InputError naming the file)."""
+    InputError naming the file), and the frame geotagged photos go in: ENU about ``--origin``
+    when given, else the mesh's own geo-reference (an OpenDroneMap project's UTM grid), else
+    the cameras' first photo."""
+    from nbvplan.io.camera_sources import mesh_georeference
     from nbvplan.io.mesh import load_scene
 
-    camera_file = read_camera_source(cameras, camera_model, origin=parse_origin(origin))
+    geo_origin = parse_origin(origin)
+    photo_frame = None if geo_origin is not None else mesh_georeference(mesh)
+    camera_file = read_camera_source(cameras, camera_model, origin=geo_origin,
+                                     photo_frame=photo_frame)
     scene = load_scene(mesh)
-    return scene, camera_file
+    return scene, camera_file, photo_frame
 
 
 def placed_records(camera_file):
@@ -122,7 +128,7 @@ def plan(
         "z_range": z_m, "pitch_range": pitch, "population": population,
         "generations": generations, "roi": roi.value, "exact": exact, "seed": seed,
         "camera_model": camera_model, "origin": origin})
-    scene, camera_file = load_inputs(mesh, cameras, camera_model, origin)
+    scene, camera_file, _ = load_inputs(mesh, cameras, camera_model, origin)
     out_dir = ensure_writable_dir(out)
     placed = placed_records(camera_file)
     bounds = default_bounds(scene, area_m, z_m, pitch, margin_m=margin)
@@ -278,10 +284,11 @@ def select(
     check_positive(views, "--views")
     if threads is not None:
         check_positive(threads, "--threads")
-    scene, camera_file = load_inputs(mesh, cameras, camera_model, origin)
+    scene, camera_file, photo_frame = load_inputs(mesh, cameras, camera_model, origin)
     # Geotagged candidates go into the frame of the cameras already placed.
     candidate_file = read_camera_source(candidates, camera_model, role="candidate",
-                                        origin=parse_origin(origin) or camera_file.origin)
+                                        origin=parse_origin(origin) or camera_file.origin,
+                                        photo_frame=photo_frame)
     out_dir = ensure_writable_dir(out)
     placed = placed_records(camera_file)
     placed_names = {r.camera.name for r in placed}
@@ -364,7 +371,7 @@ def coverage(
         check_positive(threads, "--threads")
     if out.suffix.lower() != ".ply":
         raise InputError(str(out), "--out", "coverage is written as a .ply file")
-    scene, camera_file = load_inputs(mesh, cameras, camera_model)
+    scene, camera_file, _ = load_inputs(mesh, cameras, camera_model)
     ensure_writable_dir(out.parent)
     counts = view_counts(scene, camera_file.all_cameras(), n_threads=threads)
     write_ply(out, scene.vertices_m, scene.faces, face_labels=scene.face_labels,

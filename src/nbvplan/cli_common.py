@@ -95,17 +95,18 @@ def warnings_as_lines():
 
 
 def read_camera_source(path, camera_model: str | None = None, role: str = "initial",
-                       origin=None):
+                       origin=None, photo_frame=None):
     """Cameras from any source nbvplan reads (our JSON/CSV, a photo folder, COLMAP, OpenSfM,
     Metashape, NeRF; told from the path), the readers' warnings printed as lines.
 
-    ``origin`` (a GeoOrigin): the local frame geotagged photos are put in (see
-    :func:`nbvplan.io.camera_sources.read_cameras`)."""
+    ``origin`` (a GeoOrigin) or ``photo_frame`` (the mesh's geo-reference): the frame
+    geotagged photos are put in (see :func:`nbvplan.io.camera_sources.read_cameras`)."""
     from nbvplan.io.camera_sources import read_cameras
 
     intrinsics = parse_camera_model(camera_model)
     with warnings_as_lines():
-        return read_cameras(path, intrinsics=intrinsics, role=role, origin=origin)
+        return read_cameras(path, intrinsics=intrinsics, role=role, origin=origin,
+                            photo_frame=photo_frame)
 
 
 def parse_origin(text: str | None):

@@ -35,6 +35,7 @@ from nbvplan.io.dji_photos import PHOTO_SUFFIXES, read_dji_photos
 from nbvplan.io.metashape import read_metashape
 from nbvplan.io.nerf import TRANSFORMS_NAME, read_nerf
 from nbvplan.io.opensfm import find_reconstruction, read_opensfm
+from nbvplan.io.sfm_formats import UtmGridFrame, read_odm_georeference
 
 CAMERA_FORMATS = ("dji", "colmap", "opensfm", "nerf", "metashape", "nbvplan")
 """What :func:`detect_camera_format` returns."""
@@ -79,8 +80,21 @@ def detect_camera_format(path: str | os.PathLike) -> str:
                      "or a camera file (.json, .csv)")
 
 
+def mesh_georeference(mesh_path: str | os.PathLike) -> UtmGridFrame | None:
+    """The geo-reference of a mesh, when it has one nbvplan knows: an OpenDroneMap mesh
+    (``<project>/odm_texturing/*_geo.obj`` and the like) sits in the UTM grid frame of
+    ``<project>/odm_georeferencing/coords.txt``. None when there is none."""
+    mesh = Path(mesh_path)
+    for folder in (mesh.parent, mesh.parent.parent):
+        coords = folder / "odm_georeferencing" / "coords.txt"
+        if coords.is_file():
+            return read_odm_georeference(coords)
+    return None
+
+
 def read_cameras(path: str | os.PathLike, *, intrinsics: Intrinsics | None = None,
-                 role: str = "initial", origin: GeoOrigin | None = None) -> CameraFile:
+                 role: str = "initial", origin: GeoOrigin | None = None,
+                 photo_frame=None) -> CameraFile:
     """Read cameras from any source :func:`detect_camera_format` knows, in our convention.
 
     Parameters
@@ -93,6 +107,8 @@ def read_cameras(path: str | os.PathLike, *, intrinsics: Intrinsics | None = Non
         put in ENU about it, for others (COLMAP, NeRF, local Metashape chunks) it is recorded.
         For our JSON file it is set when the file has none, and must match the file's origin
         otherwise.
+    photo_frame : for photo folders: the frame to put them in instead of ENU about
+        ``origin`` (:class:`~nbvplan.io.sfm_formats.UtmGridFrame` of an OpenDroneMap mesh)
 
     Raises
     ------
@@ -103,7 +119,8 @@ def read_cameras(path: str | os.PathLike, *, intrinsics: Intrinsics | None = Non
     if kind == "nbvplan":
         return _own_camera_file(path, intrinsics, role, origin)
     if kind == "dji":
-        return read_dji_photos(path, intrinsics=intrinsics, role=role, origin=origin)
+        return read_dji_photos(path, intrinsics=intrinsics, role=role, origin=origin,
+                               frame=photo_frame)
     if kind == "nerf":
         return read_nerf(path, intrinsics=intrinsics, role=role, origin=origin)
     reader = {"colmap": read_colmap, "opensfm": read_opensfm, "metashape": read_metashape}[kind]

@@ -42,7 +42,6 @@ from xml.etree.ElementTree import ParseError
 
 import defusedxml
 import defusedxml.ElementTree
-import pymap3d
 from PIL import ExifTags, Image
 
 from nbvplan.camera import Camera, Intrinsics
@@ -50,6 +49,8 @@ from nbvplan.errors import InputError
 from nbvplan.io.cameras import CameraFile, GeoOrigin
 from nbvplan.io.sfm_formats import (
     ROLL_WARNING_DEG,
+    EnuFrame,
+    UtmGridFrame,
     camera_file_from,
     located,
     warn_converted,
@@ -191,7 +192,8 @@ def photo_paths(photos: str | os.PathLike | Sequence[str | os.PathLike]
 
 def read_dji_photos(photos: str | os.PathLike | Sequence[str | os.PathLike], *,
                     intrinsics: Intrinsics | None = None, role: str = "initial",
-                    origin: GeoOrigin | None = None) -> CameraFile:
+                    origin: GeoOrigin | None = None,
+                    frame: EnuFrame | UtmGridFrame | None = None) -> CameraFile:
     """Read a folder (or a list) of DJI photos into a camera file in local ENU metres.
 
     Parameters
@@ -200,6 +202,8 @@ def read_dji_photos(photos: str | os.PathLike | Sequence[str | os.PathLike], *,
     intrinsics : for photos without a focal length (EXIF or DJI calibration)
     role : ``initial`` or ``candidate``, for every camera
     origin : the local frame's origin; default the first usable photo's position
+    frame : the frame to put the photos in instead (e.g. the UTM grid of an OpenDroneMap
+        mesh, so that photos and mesh share it); overrides ``origin``
 
     Returns
     -------
@@ -222,16 +226,20 @@ def read_dji_photos(photos: str | os.PathLike | Sequence[str | os.PathLike], *,
     if not usable:
         raise InputError(source, "photos", f"none of the {len(files)} photo(s) is usable "
                          "(see the warnings)")
-    if origin is None:
+    if frame is None:
         first = usable[0]
-        origin = GeoOrigin(first.lat_deg, first.lon_deg, first.alt_m)
+        frame = EnuFrame(origin or GeoOrigin(first.lat_deg, first.lon_deg, first.alt_m))
+    origin = frame.geo_origin
+    positions, headings = frame.from_geodetic([p.lat_deg for p in usable],
+                                              [p.lon_deg for p in usable],
+                                              [p.alt_m for p in usable],
+                                              [p.yaw_deg for p in usable])
     cameras, extras = [], []
-    for photo in usable:
-        east, north, up = pymap3d.geodetic2enu(photo.lat_deg, photo.lon_deg, photo.alt_m,
-                                               origin.lat_deg, origin.lon_deg, origin.alt_m)
+    for photo, position, heading in zip(usable, positions, headings, strict=True):
         try:
-            camera = Camera((east, north, up), photo.pitch_deg, photo.yaw_deg, photo.intrinsics,
-                            photo.path.name)
+            # A heading turned by the grid's convergence may leave [-360, 360] by a hair.
+            camera = Camera(position, photo.pitch_deg, math.remainder(heading, 360.0),
+                            photo.intrinsics, photo.path.name)
         except InputError as error:
             warn_skipped(located(error, str(photo.path), ""))
             continue

@@ -341,6 +341,16 @@ class EnuFrame:
         """The camera file's origin for cameras in this frame."""
         return self.origin
 
+    def from_geodetic(self, lat_deg, lon_deg, height_m, heading_deg
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """(N,) geodetic positions and compass headings -> (N, 3) positions in this frame and
+        (N,) headings against its +y (here the same: ENU's y is true north)."""
+        o = self.origin
+        e, n, u = pymap3d.geodetic2enu(lat_deg, lon_deg, height_m, o.lat_deg, o.lon_deg,
+                                       o.alt_m)
+        return (np.column_stack([np.atleast_1d(e), np.atleast_1d(n), np.atleast_1d(u)]),
+                np.atleast_1d(np.asarray(heading_deg, dtype=np.float64)))
+
     def from_ecef(self, centers_ecef, rotations_ecef_from_cam) -> tuple[np.ndarray, np.ndarray]:
         """ECEF centres (N, 3) and world-from-camera rotations (N, 3, 3) -> this frame."""
         centers = np.asarray(centers_ecef, dtype=np.float64).reshape(-1, 3)
@@ -424,6 +434,17 @@ class UtmGridFrame:
             rotations[i] = (grid_from_enu @ enu_from_ecef_rotation(lat[i], lon[i])
                             @ rotation_ecef_from_cam)
         return np.column_stack([x, y, height]), rotations
+
+    def from_geodetic(self, lat_deg, lon_deg, height_m, heading_deg
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """(N,) geodetic positions and compass headings -> (N, 3) grid positions (z = height)
+        and (N,) headings against grid north (turned by the convergence at each point)."""
+        lat, lon, height, heading = (np.atleast_1d(np.asarray(a, dtype=np.float64))
+                                     for a in (lat_deg, lon_deg, height_m, heading_deg))
+        x, y = self.grid_from_geodetic(lat, lon)
+        # A true azimuth is the grid azimuth of true north plus the angle from true north.
+        grid_heading = heading + np.degrees(self.grid_azimuth_of_north_rad(lat, lon))
+        return np.column_stack([x, y, height]), grid_heading
 
     def grid_azimuth_of_north_rad(self, lat_deg, lon_deg) -> np.ndarray:
         """(N,) angle from grid north clockwise to true north, radians: minus the meridian
