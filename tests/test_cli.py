@@ -5,13 +5,12 @@ import json
 import numpy as np
 import pytest
 import trimesh
-from conftest import toy_forest
+from conftest import toy_forest, write_toy_inputs
 from typer.testing import CliRunner
 
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.cli import app
 from nbvplan.io.cameras import CameraFile, CameraRecord, read_camera_file, write_camera_file
-from nbvplan.io.mesh import write_ply
 
 K = Intrinsics.from_hfov(160, 120, 70.0)
 FAST = ["--population", "12", "--generations", "3"]
@@ -19,14 +18,7 @@ FAST = ["--population", "12", "--generations", "3"]
 
 @pytest.fixture
 def inputs(tmp_path):
-    scene = toy_forest()
-    mesh = tmp_path / "toy.ply"
-    write_ply(mesh, scene.vertices_m, scene.faces, face_labels=scene.face_labels)
-    cams = tmp_path / "cams.json"
-    records = [CameraRecord(Camera((x, y, 15.0), -90, 0, K, name=f"init_{i}"), "initial")
-               for i, (x, y) in enumerate([(5, 5), (15, 5), (5, 15), (15, 15)])]
-    write_camera_file(cams, CameraFile(intrinsics=K, cameras=tuple(records)))
-    return mesh, cams
+    return write_toy_inputs(tmp_path, intrinsics=K)
 
 
 def run(*args):

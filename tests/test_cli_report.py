@@ -8,14 +8,13 @@ from io import BytesIO
 
 import numpy as np
 import pytest
-from conftest import toy_forest
+from conftest import toy_forest, write_toy_inputs
 from PIL import Image
 from typer.testing import CliRunner
 
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.cli import app
 from nbvplan.io.cameras import CameraFile, CameraRecord, read_camera_file, write_camera_file
-from nbvplan.io.mesh import write_ply
 from nbvplan.io.study_file import read_results_json, read_study_config
 from nbvplan.scene import FaceLabel
 from nbvplan.sim.render import LABEL_RGB
@@ -45,15 +44,7 @@ def one_line_error(result, *needles):
 
 @pytest.fixture(scope="module")
 def toy_inputs(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("toy")
-    scene = toy_forest()
-    mesh = folder / "toy.ply"
-    write_ply(mesh, scene.vertices_m, scene.faces, face_labels=scene.face_labels)
-    cameras = folder / "cameras.json"
-    records = [CameraRecord(Camera((x, y, 15.0), -90, 0, K, name=f"init_{i}"), "initial")
-               for i, (x, y) in enumerate([(5, 5), (15, 5), (5, 15), (15, 15)])]
-    write_camera_file(cameras, CameraFile(intrinsics=K, cameras=tuple(records)))
-    return mesh, cameras
+    return write_toy_inputs(tmp_path_factory.mktemp("toy"), intrinsics=K)
 
 
 @pytest.fixture(scope="module")

@@ -2,24 +2,14 @@
 
 import numpy as np
 import pytest
-from conftest import toy_forest
+from conftest import write_toy_inputs
 from test_cli import FAST, K, run
 
-from nbvplan.camera import Camera
-from nbvplan.io.cameras import CameraFile, CameraRecord, read_camera_file, write_camera_file
-from nbvplan.io.mesh import write_ply
-
-GRID = [(5, 5), (15, 5), (5, 15), (15, 15)]
+from nbvplan.io.cameras import read_camera_file
 
 
 def write_inputs(folder, offset):
-    folder.mkdir()
-    scene = toy_forest(offset)
-    write_ply(folder / "scene.ply", scene.vertices_m, scene.faces, face_labels=scene.face_labels)
-    records = [CameraRecord(Camera(np.add((x, y, 15.0), offset), -90, 0, K, name=f"init_{i}"),
-                            "initial") for i, (x, y) in enumerate(GRID)]
-    write_camera_file(folder / "cams.json", CameraFile(intrinsics=K, cameras=tuple(records)))
-    return folder / "scene.ply", folder / "cams.json"
+    return write_toy_inputs(folder, offset, intrinsics=K)
 
 
 def planned(path):
