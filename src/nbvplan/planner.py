@@ -248,6 +248,11 @@ class _GreedyState:
                                        else n_search_vertices))
 
 
+def cameras_of(genes: np.ndarray, intrinsics: Intrinsics) -> list[Camera]:
+    """The cameras of (P, 5) gene vectors (x, y, z, pitch, yaw)."""
+    return [Camera(g[:3], g[3], g[4], intrinsics) for g in genes]
+
+
 class _SampledScorer:
     """Scores candidates on a stratified sample of the ROI, by rays or by the sky table.
 
@@ -287,8 +292,7 @@ class _SampledScorer:
                 seen = self.sample[self.visibility.visible(camera)]
                 return coverage.fitness(kind, camera, seen)
 
-            cameras = [Camera(g[:3], g[3], g[4], intrinsics) for g in genes]
-            raw = np.array(self.visibility.map_threads(cameras, estimate))
+            raw = np.array(self.visibility.map_threads(cameras_of(genes, intrinsics), estimate))
         else:
             rotations = rotation_cam_from_world(np.radians(genes[:, 3]), np.radians(genes[:, 4]))
 
@@ -344,11 +348,8 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
     # Rays to every vertex are the exact search itself: nothing to estimate, nothing to re-score.
     scorer = None if config.exact or not (use_sky or samples) else _SampledScorer(state, use_sky)
 
-    def cameras_of(genes: np.ndarray) -> list[Camera]:
-        return [Camera(g[:3], g[3], g[4], intrinsics) for g in genes]
-
     def exact_objective(genes: np.ndarray) -> np.ndarray:
-        return state.score_poses(cameras_of(genes))
+        return state.score_poses(cameras_of(genes, intrinsics))
 
     def estimated_objective(genes: np.ndarray) -> np.ndarray:
         return scorer.scores(genes, intrinsics)

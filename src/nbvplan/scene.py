@@ -203,22 +203,13 @@ class Scene:
                                dists=tfar, query="OCCLUDED")
         return np.asarray(hit) != -1
 
-    def rays_blocked(self, origins_w: np.ndarray, directions_w: np.ndarray) -> np.ndarray:
-        """(M,) bool: whether each unbounded ray hits any face (an occlusion query, which is
-        cheaper than finding the first hit as :meth:`cast_rays` does).
-
-        Parameters
-        ----------
-        origins_w : (M, 3) or (3,) float, metres, mesh frame; directions_w : (M, 3) float
-        """
-        directions = np.asarray(directions_w, dtype=np.float64)
-        origins = np.broadcast_to(np.asarray(origins_w, dtype=np.float64), directions.shape)
-        return self.engine_rays_blocked(self.to_engine_frame(origins),
-                                        directions.astype(np.float32))
-
     def engine_rays_blocked(self, origins_e: np.ndarray, directions: np.ndarray) -> np.ndarray:
-        """:meth:`rays_blocked` with (M, 3) float32 origins already in the engine frame and
-        (M, 3) float32 directions (the sky table casts millions; this spares the copies)."""
+        """(M,) bool: whether each unbounded ray hits any face (an occlusion query, cheaper than
+        finding the first hit as :meth:`cast_rays` does).
+
+        ``origins_e``: (M, 3) float32 from :meth:`to_engine_frame`; ``directions``: (M, 3)
+        float32. The sky table casts millions of rays and builds both arrays in float32 itself.
+        """
         if len(directions) == 0:
             return np.zeros(0, dtype=bool)
         hit = self._engine.run(np.ascontiguousarray(origins_e, dtype=np.float32),
