@@ -14,6 +14,7 @@ from defusedxml import ElementTree
 
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.errors import InputError
+from nbvplan.flight import FlightConfig, plan_route
 from nbvplan.io.cameras import GeoOrigin
 from nbvplan.io.missions import (
     DRONES,
@@ -25,7 +26,6 @@ from nbvplan.io.missions import (
     write_mission,
 )
 from nbvplan.io.missions.litchi import HEADER
-from nbvplan.route import FlightConfig, plan_route
 from nbvplan.scene import Scene
 
 K = Intrinsics.from_hfov(160, 120, 70.0)

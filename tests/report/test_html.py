@@ -13,6 +13,7 @@ from PIL import Image
 
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.errors import InputError
+from nbvplan.flight import plan_route
 from nbvplan.io.mesh import coverage_colors
 from nbvplan.planner import view_counts
 from nbvplan.report.html import (
@@ -25,7 +26,6 @@ from nbvplan.report.html import (
     markdown_html,
     report_html,
 )
-from nbvplan.route import plan_route
 
 K = Intrinsics.from_hfov(160, 120, 70.0)
 

@@ -36,9 +36,9 @@ import numpy as np
 
 from nbvplan.camera import Camera
 from nbvplan.errors import InputError
+from nbvplan.flight import Route
 from nbvplan.io.mesh import coverage_colors
 from nbvplan.planner import coverage_shares
-from nbvplan.route import Route
 
 DEFAULT_MAX_FACES = 150_000
 """Most triangles the browser gets by default: a 150k-face mesh (about 2 MB of data) opens in
@@ -96,7 +96,7 @@ class ViewSet:
     view_counts: np.ndarray
     """(N,) int: per mesh vertex, how many cameras see it: the initial ones and these."""
     route: Route | None = None
-    """The flight through these views (:func:`nbvplan.route.plan_route`), if one was made."""
+    """The flight through these views (:func:`nbvplan.flight.plan_route`), if one was made."""
     route_note: str = ""
     """How the route was made, shown under it (e.g. that it was not checked against the mesh)."""
 

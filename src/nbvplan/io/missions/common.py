@@ -1,6 +1,6 @@
 """What every mission format shares: the geodetic waypoints, altitudes, headings, footprints.
 
-A :class:`Mission` is the flight of a :class:`~nbvplan.route.Route` in geographic terms: the climb
+A :class:`Mission` is the flight of a :class:`~nbvplan.flight.Route` in geographic terms: the climb
 point above home, the views in route order, the climb point again. Positions go from the local
 ENU frame to WGS84 in one place, :func:`enu_to_geodetic` (``pymap3d.enu2geodetic``, the frame's
 origin at ``GeoOrigin``).
@@ -27,8 +27,8 @@ import pymap3d
 
 from nbvplan.camera import Camera
 from nbvplan.errors import InputError
+from nbvplan.flight import FlightConfig, Route
 from nbvplan.io.cameras import GeoOrigin
-from nbvplan.route import FlightConfig, Route
 from nbvplan.scene import Scene
 
 KML_NS = "http://www.opengis.net/kml/2.2"
@@ -184,7 +184,7 @@ def build_mission(cameras: Sequence[Camera], steps: Sequence[int], route: Route,
     Parameters
     ----------
     cameras, steps : the views in the route's input (planned) order, with their steps
-    route : from :func:`nbvplan.route.plan_route` over these views; its lifted positions are
+    route : from :func:`nbvplan.flight.plan_route` over these views; its lifted positions are
         flown, and footprints are computed from them
     origin : geographic position of the local frame's origin
     altitude : one of :data:`ALTITUDE_MODES`

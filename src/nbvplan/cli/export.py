@@ -1,6 +1,6 @@
 """``nbvplan export``: a plan as a flyable mission (QGroundControl, MAVLink, DJI, Litchi, maps).
 
-The command orders the planned views into a short route (:mod:`nbvplan.route`), checks it
+The command orders the planned views into a short route (:mod:`nbvplan.flight`), checks it
 against the mesh when one is given, prints every safety finding and the route summary, and
 writes the mission atomically (:mod:`nbvplan.io.missions`). All input is checked before the
 route is computed; bad input is one line and exit code 2.
@@ -15,7 +15,8 @@ import numpy as np
 import typer
 from rich.markup import escape
 
-from nbvplan.cli_common import (
+from nbvplan.cli.app import app
+from nbvplan.cli.common import (
     MESH_HELP,
     check_seed,
     console,
@@ -27,11 +28,8 @@ from nbvplan.cli_common import (
 from nbvplan.errors import InputError
 
 
-def register(app: typer.Typer) -> None:
-    """Add ``export`` to ``app``."""
-    app.command()(handles_input_errors(export))
-
-
+@app.command()
+@handles_input_errors
 def export(
     plan: Annotated[Path, typer.Argument(help="Plan camera file (plan.json from nbvplan plan); "
                                               "its planned cameras are flown.")],
@@ -69,6 +67,7 @@ def export(
 
     Example: nbvplan export plan/plan.json --format qgc --out mission.plan --mesh scene.ply
     """
+    from nbvplan.flight import plan_route
     from nbvplan.io.atomic import ensure_writable_dir
     from nbvplan.io.cameras import read_camera_file
     from nbvplan.io.missions import (
@@ -80,7 +79,6 @@ def export(
         build_mission,
         write_mission,
     )
-    from nbvplan.route import plan_route
 
     check_seed(seed)
     _check_choice(fmt, FORMATS, "--format")
@@ -142,7 +140,7 @@ def _check_choice(value: str, choices: tuple[str, ...], option: str) -> None:
 
 def _configs(speed, battery_s, clearance, min_agl):
     """FlightConfig and SafetyConfig, with their errors naming the option."""
-    from nbvplan.route import FlightConfig, SafetyConfig
+    from nbvplan.flight import FlightConfig, SafetyConfig
 
     options = {"cruise_speed_m_s": "--speed", "max_flight_time_s": "--battery-s",
                "clearance_m": "--clearance", "min_agl_m": "--min-agl"}

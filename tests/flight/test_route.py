@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from nbvplan.errors import InputError
-from nbvplan.route import (
+from nbvplan.flight import (
     CLIMB_POINT_NAME,
     FlightConfig,
     SafetyConfig,

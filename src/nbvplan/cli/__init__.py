@@ -7,7 +7,6 @@ is one line on stderr naming the file (or option) and the field, and exit code 2
 
 from __future__ import annotations
 
-import importlib
 import math
 import sys
 from pathlib import Path
@@ -16,7 +15,8 @@ import numpy as np
 import typer
 from rich.table import Table
 
-from nbvplan.cli_common import (
+from nbvplan.cli.app import app
+from nbvplan.cli.common import (
     CAMERA_MODEL_OPTION,
     CAMERAS_HELP,
     EXACT_OPTION,
@@ -39,12 +39,6 @@ from nbvplan.cli_common import (
 from nbvplan.errors import InputError
 from nbvplan.io.atomic import ensure_writable_dir
 
-app = typer.Typer(
-    help="Plan next-best views for a drone camera that must see the ground under a forest canopy.",
-    no_args_is_help=True,
-    pretty_exceptions_enable=False,
-    add_completion=False,
-)
 
 def load_inputs(mesh: Path, cameras: Path, camera_model: str | None = None,
                 origin: str | None = None):
@@ -637,9 +631,8 @@ def demo(
                          f"--seed {seed}" + (" --exact" if exact else ""))
 
 
-# Command groups that live in their own modules; each adds its commands to the app.
-for _module in ("nbvplan.cli_cameras", "nbvplan.cli_export", "nbvplan.cli_report"):
-    importlib.import_module(_module).register(app)
+# The command modules add their commands to the app as they are imported.
+from nbvplan.cli import cameras, export, report  # noqa: E402, F401
 
 
 def main() -> None:

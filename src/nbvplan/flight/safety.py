@@ -1,6 +1,6 @@
-"""Route: order planned views into a short flight, estimate its time, keep it clear of the mesh.
+"""The flight: ordered views, its time and battery budget, and its safety against the mesh.
 
-Frames and units (see DESIGN.md): positions are metres in the local ENU frame of the mesh
+Frames and units (docs/architecture.md): positions are metres in the local ENU frame of the mesh
 (x east, y north, z up); times are seconds.
 
 The flight. The drone climbs straight up from ``home`` to the *climb point* (home raised by
@@ -44,7 +44,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from nbvplan.errors import InputError
+from nbvplan.checks import check_integer, check_number, finite_array
+from nbvplan.flight.clearance import height_above_surface_m, mesh_distance_m
+from nbvplan.flight.tour import order_views, path_length_m
 from nbvplan.scene import Scene
 
 CLIMB_POINT_NAME = "climb point"
@@ -54,14 +56,7 @@ _DISTANCE_TOLERANCE_M = 1e-9
 """Slack on the clearance and height comparisons, so that a waypoint exactly at the limit
 passes despite round-off."""
 
-_MAX_PIECE_M = 4.0
-"""Legs are cut into pieces at most this long (or twice the clearance, if longer) before the
-bounding-box prefilter, so that a long diagonal leg does not pull in the whole mesh."""
 
-_GRID_CELL_M = 2.0
-"""Side of the prefilter's grid cells in metres (larger for meshes over 512 m across)."""
-_GRID_MAX_CELLS = 256
-"""Most cells along each side of the prefilter's grid."""
 
 
 @dataclass(frozen=True)
@@ -88,18 +83,15 @@ class FlightConfig:
     orders; in [0, 1000]."""
 
     def __post_init__(self) -> None:
-        _check_range("cruise_speed_m_s", self.cruise_speed_m_s, 0.0, 30.0, low_open=True)
-        _check_range("vertical_speed_m_s", self.vertical_speed_m_s, 0.0, 10.0, low_open=True)
-        _check_range("hover_per_photo_s", self.hover_per_photo_s, 0.0, 600.0)
-        _check_range("gimbal_settle_s", self.gimbal_settle_s, 0.0, 60.0)
-        _check_range("takeoff_height_m", self.takeoff_height_m, 1.0, 500.0)
+        check_number("cruise_speed_m_s", self.cruise_speed_m_s, 0.0, 30.0, low_open=True)
+        check_number("vertical_speed_m_s", self.vertical_speed_m_s, 0.0, 10.0, low_open=True)
+        check_number("hover_per_photo_s", self.hover_per_photo_s, 0.0, 600.0)
+        check_number("gimbal_settle_s", self.gimbal_settle_s, 0.0, 60.0)
+        check_number("takeoff_height_m", self.takeoff_height_m, 1.0, 500.0)
         if self.max_flight_time_s is not None:
-            _check_range("max_flight_time_s", self.max_flight_time_s, 0.0, 86400.0,
+            check_number("max_flight_time_s", self.max_flight_time_s, 0.0, 86400.0,
                          low_open=True)
-        if (isinstance(self.restarts, bool) or not isinstance(self.restarts, int | np.integer)
-                or not 0 <= self.restarts <= 1000):
-            raise InputError("", "restarts", f"must be an integer in [0, 1000], "
-                             f"got {self.restarts!r}")
+        check_integer("restarts", self.restarts, 0, 1000)
 
 
 @dataclass(frozen=True)
@@ -119,11 +111,11 @@ class SafetyConfig:
     """Spacing in metres of the height samples along each leg; in [0.05, 100]."""
 
     def __post_init__(self) -> None:
-        _check_range("clearance_m", self.clearance_m, 0.0, 100.0, low_open=True)
-        _check_range("min_agl_m", self.min_agl_m, 0.0, 500.0)
-        _check_range("max_lift_m", self.max_lift_m, 0.0, 500.0)
-        _check_range("lift_step_m", self.lift_step_m, 0.0, 50.0, low_open=True)
-        _check_range("agl_spacing_m", self.agl_spacing_m, 0.05, 100.0)
+        check_number("clearance_m", self.clearance_m, 0.0, 100.0, low_open=True)
+        check_number("min_agl_m", self.min_agl_m, 0.0, 500.0)
+        check_number("max_lift_m", self.max_lift_m, 0.0, 500.0)
+        check_number("lift_step_m", self.lift_step_m, 0.0, 50.0, low_open=True)
+        check_number("agl_spacing_m", self.agl_spacing_m, 0.05, 100.0)
 
 
 @dataclass(frozen=True)
@@ -202,14 +194,6 @@ class Route:
 # --- lengths and times -----------------------------------------------------------------------
 
 
-def path_length_m(points_w: np.ndarray) -> float:
-    """Length in metres of the polyline through ``points_w`` ((M, 3) float, metres)."""
-    points = np.asarray(points_w, dtype=np.float64)
-    if len(points) < 2:
-        return 0.0
-    return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
-
-
 def flight_time_s(points_w: np.ndarray, n_photos: int, config: FlightConfig) -> float:
     """Estimated time in seconds to fly the polyline ``points_w`` and take ``n_photos`` photos.
 
@@ -226,357 +210,6 @@ def flight_time_s(points_w: np.ndarray, n_photos: int, config: FlightConfig) -> 
 def _flight_points(home_w: np.ndarray, climb_w: np.ndarray, views_w: np.ndarray) -> np.ndarray:
     return np.vstack([home_w, climb_w, np.reshape(views_w, (-1, 3)), climb_w, home_w])
 
-
-# --- ordering --------------------------------------------------------------------------------
-
-
-def order_views(positions_w: np.ndarray, start_w: np.ndarray, rng: np.random.Generator,
-                restarts: int = 8) -> np.ndarray:
-    """A short closed tour start -> views -> start, never longer than the input order.
-
-    Parameters
-    ----------
-    positions_w : (N, 3) float, metres, world frame: the views in planned order
-    start_w : (3,) float: where the tour starts and ends (the climb point)
-    rng : seeds the random initial orders
-    restarts : how many random initial orders to try besides planned and nearest neighbour
-
-    Returns
-    -------
-    (N,) int64: a permutation of ``range(N)``, the flight order. It is the identity unless
-    another order is strictly shorter.
-    """
-    positions = np.asarray(positions_w, dtype=np.float64).reshape(-1, 3)
-    n = len(positions)
-    identity = np.arange(n)
-    if n <= 2:
-        return identity  # every order has the same length
-    nodes = np.vstack([np.asarray(start_w, dtype=np.float64), positions])
-    distance = np.linalg.norm(nodes[:, None, :] - nodes[None, :, :], axis=2)
-    starts = [identity, _nearest_neighbour(distance)]
-    starts += [rng.permutation(n) for _ in range(restarts)]
-    planned_length = _tour_length(identity + 1, distance)
-    best, best_length = identity, planned_length
-    for initial in starts:
-        tour = _local_search(np.concatenate([[0], initial + 1]), distance)
-        length = _tour_length(tour[1:], distance)
-        if length < best_length:
-            best, best_length = tour[1:] - 1, length
-    return best.astype(np.int64)
-
-
-def _tour_length(views: np.ndarray, distance: np.ndarray) -> float:
-    """Closed tour 0 -> views -> 0 over node ids (0 = start)."""
-    path = np.concatenate([[0], views, [0]])
-    return float(distance[path[:-1], path[1:]].sum())
-
-
-def _nearest_neighbour(distance: np.ndarray) -> np.ndarray:
-    n = len(distance) - 1
-    unvisited = np.ones(n + 1, dtype=bool)
-    unvisited[0] = False
-    current, order = 0, []
-    for _ in range(n):
-        candidates = np.where(unvisited, distance[current], np.inf)
-        current = int(np.argmin(candidates))
-        unvisited[current] = False
-        order.append(current - 1)
-    return np.array(order)
-
-
-def _local_search(tour: np.ndarray, distance: np.ndarray) -> np.ndarray:
-    """2-opt and Or-opt until neither improves; ``tour`` is a cycle of node ids with 0 first."""
-    tour = tour.copy()
-    while True:
-        improved = _two_opt(tour, distance)
-        improved = _or_opt(tour, distance) or improved
-        if not improved:
-            return tour
-
-
-_IMPROVEMENT_M = 1e-9
-"""A move must shorten the tour by more than this to count, so that round-off cannot cycle."""
-
-
-def _two_opt(tour: np.ndarray, distance: np.ndarray) -> bool:
-    """Reverse tour[i..j] while that shortens the cycle; in place. True if anything changed."""
-    m = len(tour)
-    improved_any = False
-    improved = True
-    while improved:
-        improved = False
-        for i in range(1, m - 1):
-            j = np.arange(i + 1, m)
-            a, b = tour[i - 1], tour[i]
-            c, d = tour[j], tour[(j + 1) % m]
-            delta = distance[a, c] + distance[b, d] - distance[a, b] - distance[c, d]
-            k = int(np.argmin(delta))
-            if delta[k] < -_IMPROVEMENT_M:
-                tour[i:j[k] + 1] = tour[i:j[k] + 1][::-1].copy()
-                improved = improved_any = True
-    return improved_any
-
-
-def _or_opt(tour: np.ndarray, distance: np.ndarray) -> bool:
-    """Move runs of 1-3 nodes (forwards or reversed) elsewhere while that shortens the cycle."""
-    improved_any = False
-    improved = True
-    while improved:
-        improved = False
-        for run in (1, 2, 3):
-            m = len(tour)
-            if m - 1 <= run:
-                continue
-            for i in range(1, m - run + 1):
-                segment = tour[i:i + run]
-                before, after = tour[i - 1], tour[(i + run) % m]
-                rest = np.concatenate([tour[:i], tour[i + run:]])
-                gain = (distance[before, segment[0]] + distance[segment[-1], after]
-                        - distance[before, after])
-                u, v = rest, np.roll(rest, -1)
-                forward = distance[u, segment[0]] + distance[segment[-1], v] - distance[u, v]
-                backward = distance[u, segment[-1]] + distance[segment[0], v] - distance[u, v]
-                costs = np.minimum(forward, backward)
-                k = int(np.argmin(costs))
-                if costs[k] < gain - _IMPROVEMENT_M:
-                    piece = segment if forward[k] <= backward[k] else segment[::-1]
-                    tour[:] = np.concatenate([rest[:k + 1], piece, rest[k + 1:]])
-                    improved = improved_any = True
-                    break
-            if improved:
-                break
-    return improved_any
-
-
-# --- clearance -------------------------------------------------------------------------------
-
-
-def mesh_distance_m(scene: Scene, starts_w: np.ndarray, ends_w: np.ndarray,
-                    max_distance_m: float) -> np.ndarray:
-    """Exact distance from each segment to the nearest face of the mesh, up to a cap.
-
-    Parameters
-    ----------
-    scene : the mesh
-    starts_w, ends_w : (S, 3) float, metres, mesh frame; a segment may have zero length (a
-        point)
-    max_distance_m : triangles farther than this are skipped by the prefilter
-
-    Returns
-    -------
-    (S,) float64: the Euclidean distance in metres where it is at most ``max_distance_m``
-    (computed in float64 from the triangles themselves, not sampled), else ``inf``.
-    """
-    starts = np.asarray(starts_w, dtype=np.float64).reshape(-1, 3)
-    ends = np.asarray(ends_w, dtype=np.float64).reshape(-1, 3)
-    result = np.full(len(starts), np.inf)
-    if len(starts) == 0:
-        return result
-    grid = _triangle_grid(scene)
-    piece_m = max(_MAX_PIECE_M, 2.0 * max_distance_m)
-    pairs_piece, pairs_tri, piece_owner, piece_a, piece_b = [], [], [], [], []
-    for index, (start, end) in enumerate(zip(starts, ends, strict=True)):
-        n_pieces = max(1, math.ceil(np.linalg.norm(end - start) / piece_m))
-        cuts = np.linspace(0.0, 1.0, n_pieces + 1)[:, None]
-        points = start + cuts * (end - start)
-        for a, b in zip(points[:-1], points[1:], strict=True):
-            chosen = grid.near(np.minimum(a, b) - max_distance_m,
-                               np.maximum(a, b) + max_distance_m)
-            if len(chosen) == 0:
-                continue
-            pairs_piece.append(np.full(len(chosen), len(piece_owner)))
-            pairs_tri.append(chosen)
-            piece_owner.append(index)
-            piece_a.append(a)
-            piece_b.append(b)
-    if not pairs_piece:
-        return result
-    piece_index = np.concatenate(pairs_piece)
-    tri_index = np.concatenate(pairs_tri)
-    a_points, b_points = np.array(piece_a)[piece_index], np.array(piece_b)[piece_index]
-    tri = grid.corners[tri_index]
-    distance = segment_triangle_distance_m(a_points, b_points, tri[:, 0], tri[:, 1], tri[:, 2])
-    per_piece = np.full(len(piece_owner), np.inf)
-    np.minimum.at(per_piece, piece_index, distance)
-    np.minimum.at(result, np.array(piece_owner), per_piece)
-    result[result > max_distance_m] = np.inf
-    return result
-
-
-class _TriangleGrid:
-    """Triangles bucketed by the cells of a uniform x-y grid that their bounding boxes touch.
-
-    A query returns every triangle whose bounding box overlaps the query box (and only those),
-    so the prefilter never drops a triangle the exact test would need.
-    """
-
-    def __init__(self, scene: Scene):
-        corners = scene.vertices_m[scene.faces]
-        self.corners = corners
-        self.lower, self.upper = corners.min(axis=1), corners.max(axis=1)
-        self.origin = self.lower[:, :2].min(axis=0)
-        extent = float((self.upper[:, :2].max(axis=0) - self.origin).max())
-        self.cell_m = max(_GRID_CELL_M, extent / _GRID_MAX_CELLS)
-        self.n_cells = int(np.floor(extent / self.cell_m)) + 1
-        first = self._cell(self.lower[:, :2])
-        last = self._cell(self.upper[:, :2])
-        span = last - first + 1
-        count = span[:, 0] * span[:, 1]
-        triangle = np.repeat(np.arange(len(corners)), count)
-        offset = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
-        cx = first[triangle, 0] + offset % span[triangle, 0]
-        cy = first[triangle, 1] + offset // span[triangle, 0]
-        cell = cx * self.n_cells + cy
-        order = np.argsort(cell, kind="stable")
-        self.triangles = triangle[order]
-        self.cell_start = np.searchsorted(cell[order], np.arange(self.n_cells**2 + 1))
-
-    def _cell(self, xy: np.ndarray) -> np.ndarray:
-        index = np.floor((xy - self.origin) / self.cell_m).astype(np.int64)
-        return np.clip(index, 0, self.n_cells - 1)
-
-    def near(self, query_lower: np.ndarray, query_upper: np.ndarray) -> np.ndarray:
-        """(K,) int64: the triangles whose bounding box overlaps the query box."""
-        if (np.any(query_upper[:2] < self.origin)
-                or np.any(query_lower[:2] > self.origin + self.n_cells * self.cell_m)):
-            return np.zeros(0, dtype=np.int64)
-        (x0, y0), (x1, y1) = self._cell(query_lower[:2]), self._cell(query_upper[:2])
-        # The cells of one grid column are contiguous: one slice per column.
-        slices = [self.triangles[self.cell_start[cx * self.n_cells + y0]:
-                                 self.cell_start[cx * self.n_cells + y1 + 1]]
-                  for cx in range(x0, x1 + 1)]
-        candidates = np.unique(np.concatenate(slices))
-        inside = ((self.lower[candidates] <= query_upper)
-                  & (self.upper[candidates] >= query_lower)).all(axis=1)
-        return candidates[inside]
-
-
-def _triangle_grid(scene: Scene) -> _TriangleGrid:
-    """The scene's triangle grid, built once and kept in ``scene.cache``."""
-    grid = scene.cache.get(_triangle_grid)
-    if grid is None:
-        grid = scene.cache[_triangle_grid] = _TriangleGrid(scene)
-    return grid
-
-
-def segment_triangle_distance_m(p: np.ndarray, q: np.ndarray, a: np.ndarray, b: np.ndarray,
-                                c: np.ndarray) -> np.ndarray:
-    """Exact distance between segments pq and triangles abc, row by row.
-
-    All arguments are (K, 3) float64 in metres. Two convex sets that do not meet are closest at
-    a boundary point of one of them, so the distance is 0 where the segment crosses the triangle
-    and otherwise the least of: each endpoint to the triangle, and the segment to each edge.
-
-    Returns
-    -------
-    (K,) float64, metres.
-    """
-    crosses = _segment_crosses_triangle(p, q, a, b, c)
-    candidates = [
-        np.linalg.norm(p - _closest_point_on_triangle(p, a, b, c), axis=1),
-        np.linalg.norm(q - _closest_point_on_triangle(q, a, b, c), axis=1),
-        _segment_segment_distance(p, q, a, b),
-        _segment_segment_distance(p, q, b, c),
-        _segment_segment_distance(p, q, c, a),
-    ]
-    return np.where(crosses, 0.0, np.minimum.reduce(candidates))
-
-
-def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    return np.einsum("ij,ij->i", u, v)
-
-
-def _closest_point_on_triangle(p, a, b, c) -> np.ndarray:
-    """(K, 3): the point of each triangle nearest to p, by Voronoi region (Ericson 5.1.5)."""
-    ab, ac, ap = b - a, c - a, p - a
-    d1, d2 = _dot(ab, ap), _dot(ac, ap)
-    bp = p - b
-    d3, d4 = _dot(ab, bp), _dot(ac, bp)
-    cp = p - c
-    d5, d6 = _dot(ab, cp), _dot(ac, cp)
-    va = d3 * d6 - d5 * d4
-    vb = d5 * d2 - d1 * d6
-    vc = d1 * d4 - d3 * d2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        on_ab = d1 / (d1 - d3)
-        on_ac = d2 / (d2 - d6)
-        on_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        denominator = va + vb + vc
-        v_inside, w_inside = vb / denominator, vc / denominator
-    result = a + ab * v_inside[:, None] + ac * w_inside[:, None]
-    # The tests of the regions, in reverse order of precedence so that the first match wins.
-    regions = [
-        ((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), b + (c - b) * on_bc[:, None]),
-        ((vb <= 0) & (d2 >= 0) & (d6 <= 0), a + ac * on_ac[:, None]),
-        ((d6 >= 0) & (d5 <= d6), c),
-        ((vc <= 0) & (d1 >= 0) & (d3 <= 0), a + ab * on_ab[:, None]),
-        ((d3 >= 0) & (d4 <= d3), b),
-        ((d1 <= 0) & (d2 <= 0), a),
-    ]
-    for mask, point in regions:
-        result = np.where(mask[:, None], point, result)
-    return result
-
-
-def _segment_segment_distance(p1, q1, p2, q2) -> np.ndarray:
-    """(K,) distance between segments p1q1 and p2q2 (Ericson 5.1.9); p1q1 may be a point."""
-    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
-    a, e = _dot(d1, d1), _dot(d2, d2)
-    f, c, b = _dot(d2, r), _dot(d1, r), _dot(d1, d2)
-    degenerate = a <= 1e-24
-    denominator = a * e - b * b
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.where(denominator > 1e-12 * a * e, np.clip((b * f - c * e) / denominator, 0, 1),
-                     0.0)
-        t = (b * s + f) / e
-        s = np.where(t < 0, np.clip(-c / a, 0, 1), np.where(t > 1, np.clip((b - c) / a, 0, 1), s))
-        t = np.clip(t, 0, 1)
-    # A point (zero-length first segment): its nearest point on the second one.
-    s = np.where(degenerate, 0.0, s)
-    t = np.where(degenerate, np.clip(f / e, 0, 1), t)
-    return np.linalg.norm((p1 + d1 * s[:, None]) - (p2 + d2 * t[:, None]), axis=1)
-
-
-def _segment_crosses_triangle(p, q, a, b, c) -> np.ndarray:
-    """(K,) bool: segment pq meets the triangle's interior (Moller-Trumbore, t in [0, 1]).
-
-    A segment parallel to the plane is reported as not crossing: if it touches the triangle,
-    the endpoint and edge distances are already 0.
-    """
-    direction, e1, e2 = q - p, b - a, c - a
-    h = np.cross(direction, e2)
-    det = _dot(e1, h)
-    scale = (np.linalg.norm(direction, axis=1) * np.linalg.norm(e1, axis=1)
-             * np.linalg.norm(e2, axis=1))
-    usable = np.abs(det) > 1e-12 * scale
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inverse = np.where(usable, 1.0 / det, 0.0)
-    s = p - a
-    u = inverse * _dot(s, h)
-    qv = np.cross(s, e1)
-    v = inverse * _dot(direction, qv)
-    t = inverse * _dot(e2, qv)
-    return usable & (u >= 0) & (v >= 0) & (u + v <= 1) & (t >= 0) & (t <= 1)
-
-
-def height_above_surface_m(scene: Scene, points_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Height of each point above the first face straight below it.
-
-    Parameters
-    ----------
-    points_w : (N, 3) float, metres, mesh frame
-
-    Returns
-    -------
-    height_m : (N,) float64; where no face lies below, the height above the mesh's lowest point
-    beneath_mesh : (N,) bool, False where no face lies below (the fallback was used)
-    """
-    points = np.asarray(points_w, dtype=np.float64).reshape(-1, 3)
-    down = np.broadcast_to(np.array([0.0, 0.0, -1.0]), points.shape)
-    face, distance = scene.cast_rays(points, down)
-    found = face >= 0
-    fallback = points[:, 2] - scene.bounds_m[0, 2]
-    return np.where(found, distance, fallback), found
 
 
 # --- the whole flight ------------------------------------------------------------------------
@@ -608,9 +241,9 @@ def plan_route(names: Sequence[str], positions_w: np.ndarray, values: np.ndarray
     flight = FlightConfig() if flight is None else flight
     safety = SafetyConfig() if safety is None else safety
     names = tuple(str(name) for name in names)
-    positions = _finite_array(positions_w, "positions_w", (len(names), 3))
-    values = _finite_array(values, "values", (len(names),))
-    home = _finite_array(home_w, "home_w", (3,))
+    positions = finite_array("positions_w", positions_w, (len(names), 3))
+    values = finite_array("values", values, (len(names),))
+    home = finite_array("home_w", home_w, (3,))
     climb = home + np.array([0.0, 0.0, flight.takeoff_height_m])
     state = _FlightState(names, positions.copy(), values, home, climb, flight, safety, scene)
     if scene is not None:
@@ -803,26 +436,3 @@ class _FlightState:
                 return lift
             lift += step
         return None
-
-
-def _finite_array(value, name: str, shape: tuple[int, ...]) -> np.ndarray:
-    try:
-        array = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputError("", name, f"must be numbers of shape {shape}") from None
-    if array.shape != shape:
-        raise InputError("", name, f"expected shape {shape}, got {array.shape}")
-    if not np.isfinite(array).all():
-        raise InputError("", name, "must be finite")
-    return array
-
-
-def _check_range(name: str, value: object, low: float, high: float,
-                 low_open: bool = False) -> None:
-    ok = (isinstance(value, int | float | np.integer | np.floating)
-          and not isinstance(value, bool) and math.isfinite(float(value))
-          and (low < value if low_open else low <= value) and value <= high)
-    if not ok:
-        bracket = "(" if low_open else "["
-        raise InputError("", name, f"must be a number in {bracket}{low:g}, {high:g}], "
-                         f"got {value!r}")

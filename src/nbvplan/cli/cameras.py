@@ -12,7 +12,8 @@ from pathlib import Path
 import typer
 from rich.markup import escape
 
-from nbvplan.cli_common import (
+from nbvplan.cli.app import app
+from nbvplan.cli.common import (
     handles_input_errors,
     out_console,
     parse_camera_model,
@@ -44,14 +45,12 @@ ROLE_OPTION = typer.Option(Role.initial, "--role", help="initial = photos alread
                            "(seen by the planner); candidate = poses for select/brute force.")
 
 
-def register(app: typer.Typer) -> None:
-    """Add the ``cameras`` command group to ``app``."""
-    cameras_app = typer.Typer(help="Camera files from drone photos and photogrammetry "
-                              "projects.", no_args_is_help=True)
-    cameras_app.command("convert")(convert)
-    app.add_typer(cameras_app, name="cameras")
+cameras_app = typer.Typer(help="Camera files from drone photos and photogrammetry projects.",
+                          no_args_is_help=True)
+app.add_typer(cameras_app, name="cameras")
 
 
+@cameras_app.command("convert")
 @handles_input_errors
 def convert(
     source: Path = SOURCE_ARGUMENT,

@@ -14,7 +14,7 @@ Where the page's content comes from:
   views without the planner's ``n_newly_seen`` (study methods) get it counted the same way.
 - Renders: meshes with face labels (the simulator's) get an image of every camera at
   :data:`RENDER_SCALE` of its size; a regenerated forest's images show its hidden targets.
-- Route: :func:`nbvplan.route.plan_route` orders each set's planned views from ``--home`` with
+- Route: :func:`nbvplan.flight.plan_route` orders each set's planned views from ``--home`` with
   ``--seed``: the order ``nbvplan export`` flies with the same options, before the mesh checks
   that export runs with ``--mesh``.
 - Figures: every PNG in the folder, embedded.
@@ -29,7 +29,8 @@ from typing import TYPE_CHECKING, Annotated
 import numpy as np
 import typer
 
-from nbvplan.cli_common import (
+from nbvplan.cli.app import app
+from nbvplan.cli.common import (
     check_positive,
     check_seed,
     handles_input_errors,
@@ -51,11 +52,8 @@ _VISIBILITY_BATCH = 8
 """Cameras whose visible vertex lists are held at once while counting coverage."""
 
 
-def register(app: typer.Typer) -> None:
-    """Add ``report`` to ``app``."""
-    app.command()(handles_input_errors(report))
-
-
+@app.command()
+@handles_input_errors
 def report(
     folder: Annotated[Path, typer.Argument(
         help="Output folder of nbvplan plan, select, simulate or demo.")],
@@ -271,7 +269,7 @@ def _with_renders(content: _FolderContent, progress) -> _FolderContent:
 
 def _with_route(view_set: ViewSet, home_w: np.ndarray, seed: int) -> ViewSet:
     """The view set with its flight (see the module docstring); unchanged without views."""
-    from nbvplan.route import plan_route
+    from nbvplan.flight import plan_route
 
     if not view_set.planned:
         return view_set
