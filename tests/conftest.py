@@ -95,3 +95,25 @@ def write_toy_inputs(folder, offset=(0.0, 0.0, 0.0), intrinsics=None):
                for i, (x, y) in enumerate(TOY_GRID)]
     write_camera_file(cams, CameraFile(intrinsics=intrinsics, cameras=tuple(records)))
     return mesh, cams
+
+
+K = Intrinsics.from_hfov(160, 120, 70.0)
+"""The camera of the command-line tests' toy inputs."""
+FAST = ["--population", "12", "--generations", "3"]
+"""A small search, for command-line runs that test plumbing rather than plan quality."""
+
+
+@pytest.fixture
+def inputs(tmp_path):
+    """The toy forest and its 2 x 2 nadir grid as files (:func:`write_toy_inputs`)."""
+    return write_toy_inputs(tmp_path, intrinsics=K)
+
+
+def run(*args):
+    """``nbvplan ARGS`` in this process (typer's CliRunner); the result has exit_code and
+    output."""
+    from typer.testing import CliRunner
+
+    from nbvplan.cli import app
+
+    return CliRunner().invoke(app, [str(a) for a in args])

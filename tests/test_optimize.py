@@ -81,7 +81,7 @@ def test_bad_evolution_config(kwargs):
 
 
 def test_bad_bounds():
-    with pytest.raises(InputError, match="z-range"):
+    with pytest.raises(InputError, match="z_m"):
         SearchBounds(x_m=(0, 1), y_m=(0, 1), z_m=(5, 1))
-    with pytest.raises(InputError, match="pitch-range"):
+    with pytest.raises(InputError, match="pitch_deg"):
         SearchBounds(x_m=(0, 1), y_m=(0, 1), z_m=(1, 5), pitch_deg=(-100, 0))

@@ -4,19 +4,17 @@ import numpy as np
 import pytest
 from conftest import grid_plane, toy_forest
 
-from nbvplan.camera import Camera, Intrinsics
+from nbvplan.camera import Camera
 from nbvplan.errors import InputError
 from nbvplan.optimize import EvolutionConfig
 from nbvplan.planner import (
     PlannerConfig,
     _GreedyState,
-    coverage_shares,
     default_bounds,
     plan_views,
     roi_vertex_ids,
     select_views,
     stratified_sample,
-    view_counts,
 )
 from nbvplan.scene import Scene
 from nbvplan.visibility import VertexVisibility
@@ -91,16 +89,6 @@ def test_ground_roi_uses_labels_or_the_lowest_surface(toy_scene):
     assert np.all(unlabelled.vertices_m[by_height, 2] <= 0.5)
     with pytest.raises(InputError):
         roi_vertex_ids(toy_scene, "sky")
-
-
-def test_view_counts_and_shares():
-    vertices, faces = grid_plane(0, 0, 10, 10, 1.0)
-    scene = Scene.from_arrays(vertices, faces)
-    k = Intrinsics.from_hfov(100, 100, 90.0)
-    cams = [Camera((5, 5, 100), -90, 0, k), Camera((5, 5, 100), -90, 0, k)]
-    counts = view_counts(scene, cams)
-    assert counts.tolist() == [2] * len(vertices)
-    assert coverage_shares(counts) == {"0": 0.0, "1": 0.0, "2": 1.0, ">=3": 0.0}
 
 
 def test_bad_views_count(toy_scene, intrinsics, nadir_grid):

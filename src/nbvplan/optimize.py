@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from nbvplan.checks import check_integer, check_interval, check_number
 from nbvplan.errors import InputError
 
 MAX_RANGE = 1e7
@@ -33,16 +34,7 @@ BatchObjective = Callable[[np.ndarray], np.ndarray]
 
 def _check_interval(name: str, interval: tuple[float, float], lower: float = -math.inf,
                     upper: float = math.inf) -> tuple[float, float]:
-    try:
-        lo, hi = (float(v) for v in interval)
-    except (TypeError, ValueError):
-        raise InputError("", name, f"must be two numbers, got {interval!r}") from None
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        raise InputError("", name, f"must be finite, got {interval!r}")
-    if lo > hi:
-        raise InputError("", name, f"minimum {lo:g} is above maximum {hi:g}")
-    if lo < lower or hi > upper:
-        raise InputError("", name, f"must lie within [{lower:g}, {upper:g}], got {lo:g},{hi:g}")
+    lo, hi = check_interval(name, interval, lower, upper)
     if hi - lo > MAX_RANGE:
         raise InputError("", name, f"spans {hi - lo:g}, more than {MAX_RANGE:g}")
     return lo, hi
@@ -62,12 +54,11 @@ class SearchBounds:
     """Gimbal pitch range; 0 = horizon, -90 = nadir."""
 
     def __post_init__(self) -> None:
-        # Fields are named by the command-line options that set them.
-        object.__setattr__(self, "x_m", _check_interval("--area (x)", self.x_m))
-        object.__setattr__(self, "y_m", _check_interval("--area (y)", self.y_m))
-        object.__setattr__(self, "z_m", _check_interval("--z-range", self.z_m))
+        object.__setattr__(self, "x_m", _check_interval("x_m", self.x_m))
+        object.__setattr__(self, "y_m", _check_interval("y_m", self.y_m))
+        object.__setattr__(self, "z_m", _check_interval("z_m", self.z_m))
         object.__setattr__(self, "pitch_deg",
-                           _check_interval("--pitch-range", self.pitch_deg, -90.0, 90.0))
+                           _check_interval("pitch_deg", self.pitch_deg, -90.0, 90.0))
 
     @property
     def lower(self) -> np.ndarray:
@@ -116,18 +107,10 @@ class EvolutionConfig:
 
     def __post_init__(self) -> None:
         for name, minimum in (("population", 2), ("generations", 0), ("tournament_size", 1)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-                raise InputError("", name, f"must be an integer >= {minimum}, got {value!r}")
+            check_integer(name, getattr(self, name), minimum)
         for name in ("crossover_prob", "mutation_prob", "mutation_gene_prob"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not (isinstance(value, int | float)
-                                               and 0.0 <= value <= 1.0):
-                raise InputError("", name, f"must be a probability in [0, 1], got {value!r}")
-        sigma = self.mutation_sigma_fraction
-        if isinstance(sigma, bool) or not (isinstance(sigma, int | float) and math.isfinite(sigma)
-                                           and sigma > 0):
-            raise InputError("", "mutation_sigma_fraction", "must be finite and > 0")
+            check_number(name, getattr(self, name), 0.0, 1.0)
+        check_number("mutation_sigma_fraction", self.mutation_sigma_fraction, 0.0, low_open=True)
 
     @property
     def max_evaluations(self) -> int:

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nbvplan.camera import Camera, Intrinsics, rotation_cam_from_world
+from nbvplan.checks import check_integer, check_number
 from nbvplan.errors import InputError
 from nbvplan.fitness import FITNESS_KINDS, CoverageState, GeometryPrior, VisibilityWeights
 from nbvplan.optimize import EvolutionConfig, GenerationStats, SearchBounds, evolve
@@ -42,6 +43,9 @@ DEFAULT_CLEARANCE_M = 5.0
 """Default safe band: from this far above the highest point of the mesh ..."""
 DEFAULT_BAND_HEIGHT_M = 20.0
 """... up to this much higher."""
+DEFAULT_PITCH_RANGE_DEG = (-90.0, -20.0)
+"""Default gimbal pitch range of the search, degrees: nadir up to 20 degrees below the
+horizon."""
 
 
 @dataclass(frozen=True)
@@ -78,16 +82,13 @@ class PlannerConfig:
         if self.fitness not in FITNESS_KINDS:
             raise InputError("", "fitness",
                              f"must be one of {', '.join(FITNESS_KINDS)}, got {self.fitness!r}")
-        if not (0.0 < self.segment_epsilon < 0.1):
-            raise InputError("", "segment_epsilon", "must be in (0, 0.1)")
+        check_number("segment_epsilon", self.segment_epsilon, 0.0, 0.1, low_open=True,
+                     high_open=True)
         for name, low, high in (("finalists", 1, 10_000), ("sky_grid", 2, 256),
                                 ("search_vertices", 0, 1 << 40)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-                raise InputError("", name, f"must be an integer in {low}..{high}, got {value!r}")
-        if self.n_threads is not None and (isinstance(self.n_threads, bool) or not isinstance(
-                self.n_threads, int) or self.n_threads < 1):
-            raise InputError("", "threads", f"must be an integer >= 1, got {self.n_threads!r}")
+            check_integer(name, getattr(self, name), low, high)
+        if self.n_threads is not None:
+            check_integer("n_threads", self.n_threads, 1)
 
 
 @dataclass(frozen=True)
@@ -139,7 +140,7 @@ class Plan:
 
 def default_bounds(scene: Scene, area_m: tuple[float, float, float, float] | None = None,
                    z_range_m: tuple[float, float] | None = None,
-                   pitch_range_deg: tuple[float, float] = (-90.0, -20.0),
+                   pitch_range_deg: tuple[float, float] = DEFAULT_PITCH_RANGE_DEG,
                    margin_m: float = DEFAULT_AREA_MARGIN_M) -> SearchBounds:
     """Pose box: x, y over ``area_m`` (x0, y0, x1, y1), by default the mesh footprint grown by
     ``margin_m`` on every side, and a safe altitude band.
@@ -309,8 +310,7 @@ class _SampledScorer:
 
 
 def _check_views(n_views: int) -> None:
-    if isinstance(n_views, bool) or not isinstance(n_views, int) or n_views < 1:
-        raise InputError("", "views", f"must be an integer >= 1, got {n_views!r}")
+    check_integer("views", n_views, 1)
 
 
 def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, n_views: int,
@@ -432,21 +432,5 @@ def select_views(scene: Scene, initial: Sequence[Camera], candidates: Sequence[C
     return state.plan(None)
 
 
-def view_counts(scene: Scene, cameras: Sequence[Camera],
-                segment_epsilon: float = DEFAULT_SEGMENT_EPSILON,
-                n_threads: int | None = None) -> np.ndarray:
-    """(N,) int64: for every mesh vertex, how many of ``cameras`` see it."""
-    return VertexVisibility(scene, None, segment_epsilon, n_threads).view_counts(cameras)
-
-
-def coverage_shares(counts: np.ndarray) -> dict[str, float]:
-    """Share of vertices seen by 0, 1, 2 and >= 3 cameras."""
-    counts = np.asarray(counts)
-    n = max(len(counts), 1)
-    return {"0": float(np.sum(counts == 0)) / n, "1": float(np.sum(counts == 1)) / n,
-            "2": float(np.sum(counts == 2)) / n, ">=3": float(np.sum(counts >= 3)) / n}
-
-
-__all__ = ["Plan", "PlannedView", "PlannerConfig", "ROI_KINDS", "coverage_shares",
-           "default_bounds", "plan_views", "roi_vertex_ids", "select_views",
-           "stratified_sample", "view_counts"]
+__all__ = ["Plan", "PlannedView", "PlannerConfig", "ROI_KINDS", "default_bounds", "plan_views",
+           "roi_vertex_ids", "select_views", "stratified_sample"]

@@ -10,8 +10,9 @@ import trimesh
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from nbvplan.coverage import coverage_colors
 from nbvplan.errors import InputError
-from nbvplan.io.mesh import coverage_colors, load_scene, write_ply
+from nbvplan.io.mesh import load_scene, write_ply
 from nbvplan.scene import FaceLabel
 
 
@@ -269,47 +270,6 @@ def test_missing_file_and_folder(tmp_path):
     with pytest.raises(InputError) as info:
         load_scene(tmp_path / "folder.obj")
     assert info.value.field == "file"
-
-
-# --- coverage colours ------------------------------------------------------------------------
-
-
-def test_coverage_colors_scale_and_endpoints():
-    colors = coverage_colors([0, 5, 10])
-    assert colors.shape == (3, 4) and colors.dtype == np.uint8
-    assert colors[0].tolist() == [0, 0, 128, 255]    # none: dark blue
-    assert colors[2].tolist() == [128, 0, 0, 255]    # the most: dark red
-    assert colors[1, 1] > 200                        # middle: green-ish
-    assert (coverage_colors(np.zeros(4)) == [0, 0, 128, 255]).all()  # all zero: no 0/0
-    assert coverage_colors([1])[0].tolist() == [128, 0, 0, 255]      # scale is max(count, 1)
-    shared = coverage_colors([0, 5, 10], max_count=20)
-    assert shared[2].tolist() == coverage_colors([10, 20])[0].tolist()
-    assert coverage_colors([30], max_count=20)[0].tolist() == [128, 0, 0, 255]
-    assert coverage_colors([]).shape == (0, 4)
-
-
-def test_coverage_colors_match_matplotlib_jet():
-    import matplotlib
-
-    counts = np.arange(0, 1001)
-    ours = coverage_colors(counts)
-    theirs = matplotlib.colormaps["jet"](counts / 1000.0, bytes=True)
-    # matplotlib quantises jet to a 256-entry table; the steepest channel moves 4/255 per entry.
-    assert np.abs(ours.astype(int) - theirs.astype(int)).max() <= 5
-
-
-@pytest.mark.parametrize(("counts", "kwargs", "field"), [
-    ([-1, 2], {}, "counts"),
-    ([np.nan], {}, "counts"),
-    ([[1, 2]], {}, "counts"),
-    (["a"], {}, "counts"),
-    ([1], {"max_count": 0}, "max_count"),
-    ([1], {"max_count": True}, "max_count"),
-])
-def test_coverage_colors_rejects_bad_counts(counts, kwargs, field):
-    with pytest.raises(InputError) as info:
-        coverage_colors(counts, **kwargs)
-    assert info.value.field == field
 
 
 # --- fuzz ------------------------------------------------------------------------------------

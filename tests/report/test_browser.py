@@ -13,7 +13,7 @@ import shutil
 import numpy as np
 import pytest
 from PIL import Image
-from test_html import report_inputs
+from report_fixtures import report_inputs
 
 from nbvplan.report.html import report_html
 

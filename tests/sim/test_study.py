@@ -116,5 +116,5 @@ def test_bad_study_config(kwargs):
 
 def test_unreachable_scheduler_is_an_input_error():
     pytest.importorskip("dask.distributed")
-    with pytest.raises(InputError, match="--scheduler"):
+    with pytest.raises(InputError, match="scheduler"):
         run_study(dataclasses.replace(TINY, runs=1), scheduler="tcp://127.0.0.1:9")

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from enum import StrEnum
 from pathlib import Path
+from typing import Annotated
 
 import typer
 from rich.markup import escape
@@ -28,21 +29,22 @@ class Role(StrEnum):
     candidate = "candidate"
 
 
-SOURCE_ARGUMENT = typer.Argument(
-    ..., help="Where the cameras are: a folder of DJI photos, a COLMAP model folder (or its "
+SourceArgument = Annotated[Path, typer.Argument(
+    help="Where the cameras are: a folder of DJI photos, a COLMAP model folder (or its "
     "project with sparse/0), an OpenDroneMap project or reconstruction.json, transforms.json "
-    "(NeRF), a Metashape camera .xml, or our own .json/.csv. The format is told from the path.")
-OUT_OPTION = typer.Option(..., "--out", help="Camera file to write (.json keeps everything; "
-                          ".csv keeps poses only).")
-ORIGIN_OPTION = typer.Option(
-    None, "--origin", help="LAT,LON,ALT (degrees, degrees, metres) of the local frame's origin. "
+    "(NeRF), a Metashape camera .xml, or our own .json/.csv. The format is told from the path.")]
+CameraFileOption = Annotated[Path, typer.Option(
+    "--out", help="Camera file to write (.json keeps everything; .csv keeps poses only).")]
+SourceOriginOption = Annotated[str | None, typer.Option(
+    "--origin", help="LAT,LON,ALT (degrees, degrees, metres) of the local frame's origin. "
     "Default: the source's own geo-reference (ODM: its mesh frame; OpenSfM: reference_lla), "
-    "else the first photo.")
-CAMERA_MODEL_OPTION = typer.Option(
-    None, "--camera-model", help="WIDTH_PX,HEIGHT_PX,HFOV_DEG of the camera, for photos without "
-    "a focal length, NeRF frames without intrinsics, and pose CSVs (which have none).")
-ROLE_OPTION = typer.Option(Role.initial, "--role", help="initial = photos already taken "
-                           "(seen by the planner); candidate = poses for select/brute force.")
+    "else the first photo.")]
+PhotoCameraModelOption = Annotated[str | None, typer.Option(
+    "--camera-model", help="WIDTH_PX,HEIGHT_PX,HFOV_DEG of the camera, for photos without "
+    "a focal length, NeRF frames without intrinsics, and pose CSVs (which have none).")]
+RoleOption = Annotated[Role, typer.Option(
+    "--role", help="initial = photos already taken (seen by the planner); candidate = poses "
+    "for select/brute force.")]
 
 
 cameras_app = typer.Typer(help="Camera files from drone photos and photogrammetry projects.",
@@ -53,11 +55,11 @@ app.add_typer(cameras_app, name="cameras")
 @cameras_app.command("convert")
 @handles_input_errors
 def convert(
-    source: Path = SOURCE_ARGUMENT,
-    out: Path = OUT_OPTION,
-    origin: str = ORIGIN_OPTION,
-    role: Role = ROLE_OPTION,
-    camera_model: str = CAMERA_MODEL_OPTION,
+    source: SourceArgument,
+    out: CameraFileOption,
+    origin: SourceOriginOption = None,
+    role: RoleOption = Role.initial,
+    camera_model: PhotoCameraModelOption = None,
 ) -> None:
     """Convert cameras from photos or a photogrammetry project into our camera file.
 

@@ -1,8 +1,10 @@
-"""What every ``nbvplan`` command shares: consoles, the input-error wrapper, option parsing.
+"""What every ``nbvplan`` command shares: consoles, the input-error wrapper, option parsing,
+the options several commands take, and the mapping of configuration fields to option names.
 
-Commands live in :mod:`nbvplan.cli` and in the ``cli_*`` modules it registers; each of them
-checks its input with these helpers, so every bad value becomes one line naming the file (or
-option) and the field, and exit code 2.
+Commands live in the modules of :mod:`nbvplan.cli`, each adding its commands to the one app by
+decorator. Every option is declared the same way, ``Annotated[type, typer.Option(...)] =
+default``, with the default taken from the options dataclass of the run it feeds. A bad value
+becomes one line naming the file (or option) and the field, and exit code 2.
 """
 
 from __future__ import annotations
@@ -12,8 +14,10 @@ import functools
 import inspect
 import math
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from enum import StrEnum
+from pathlib import Path
+from typing import Annotated
 
 import typer
 from rich.console import Console
@@ -21,20 +25,42 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from nbvplan.checks import check_integer
 from nbvplan.errors import InputError
+from nbvplan.fitness import FITNESS_KINDS
+from nbvplan.planner import ROI_KINDS
 
 console = Console(stderr=True)
 out_console = Console()
 
 
-class Fitness(StrEnum):
-    visibility = "visibility"
-    geometry = "geometry"
+# The choices are the core's: one list of fitness kinds and of regions of interest.
+Fitness = StrEnum("Fitness", {kind: kind for kind in FITNESS_KINDS})
+Roi = StrEnum("Roi", {kind: kind for kind in ROI_KINDS})
 
 
-class Roi(StrEnum):
-    all = "all"
-    ground = "ground"
+def option_name(field: str, renames: Mapping[str, str] | None = None) -> str:
+    """The command-line option that sets a configuration field: ``renames`` where given, else
+    ``--`` and the field without its unit suffix, hyphenated (``z_range_m`` -> ``--z-range``,
+    ``n_threads`` -> ``--threads``)."""
+    if renames and field in renames:
+        return renames[field]
+    name = field.removeprefix("n_")
+    for unit in ("_m", "_deg", "_s"):
+        name = name.removesuffix(unit)
+    return "--" + name.replace("_", "-")
+
+
+@contextlib.contextmanager
+def option_errors(renames: Mapping[str, str] | None = None):
+    """Inside, an InputError about a configuration field (no file named) is raised again
+    against the option that sets it, so the one line names what the user typed."""
+    try:
+        yield
+    except InputError as error:
+        if error.source:
+            raise
+        raise InputError(option_name(error.field, renames), "", error.message) from None
 
 
 def handles_input_errors(command: Callable) -> Callable:
@@ -94,19 +120,11 @@ def warnings_as_lines():
                               highlight=False, soft_wrap=True)
 
 
-def read_camera_source(path, camera_model: str | None = None, role: str = "initial",
-                       origin=None, photo_frame=None):
-    """Cameras from any source nbvplan reads (our JSON/CSV, a photo folder, COLMAP, OpenSfM,
-    Metashape, NeRF; told from the path), the readers' warnings printed as lines.
+def camera_source(path: Path, camera_model: str | None = None, origin: str | None = None):
+    """A :class:`~nbvplan.runs.inputs.CameraSource` from the command line's text options."""
+    from nbvplan.runs.inputs import CameraSource
 
-    ``origin`` (a GeoOrigin) or ``photo_frame`` (the mesh's geo-reference): the frame
-    geotagged photos are put in (see :func:`nbvplan.io.camera_sources.read_cameras`)."""
-    from nbvplan.io.camera_sources import read_cameras
-
-    intrinsics = parse_camera_model(camera_model)
-    with warnings_as_lines():
-        return read_cameras(path, intrinsics=intrinsics, role=role, origin=origin,
-                            photo_frame=photo_frame)
+    return CameraSource(path, parse_camera_model(camera_model), parse_origin(origin))
 
 
 def parse_origin(text: str | None):
@@ -122,9 +140,38 @@ def parse_origin(text: str | None):
         raise InputError("--origin", error.field, error.message) from None
 
 
-def check_positive(value: int, option: str, minimum: int = 1) -> None:
-    if value < minimum:
-        raise InputError(option, "", f"must be >= {minimum}, got {value}")
+def check_seed(seed: int) -> None:
+    """``--seed`` is an integer >= 0."""
+    with option_errors():
+        check_integer("seed", seed, 0)
+
+
+class LazyProgress:
+    """Progress bars that appear with their first task, so that bad input found before any
+    work starts is printed as its one line alone. A context manager, like rich's Progress."""
+
+    def __init__(self):
+        self._progress: Progress | None = None
+
+    def __enter__(self) -> LazyProgress:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._progress is not None:
+            self._progress.stop()
+
+    def add_task(self, description: str, **fields):
+        if self._progress is None:
+            self._progress = progress_bars()
+            self._progress.start()
+        fields.setdefault("info", "")
+        return self._progress.add_task(description, **fields)
+
+    def update(self, task, **fields) -> None:
+        self._progress.update(task, **fields)
+
+    def reset(self, task, **fields) -> None:
+        self._progress.reset(task, **fields)
 
 
 def progress_bars() -> Progress:
@@ -161,26 +208,28 @@ def parse_camera_model(text: str | None):
         raise InputError("--camera-model", error.field, error.message) from None
 
 
-def check_seed(seed: int) -> None:
-    if seed < 0:
-        raise InputError("--seed", "", f"must be >= 0, got {seed}")
-
-
-EXACT_OPTION = typer.Option(
-    False, "--exact", help="Score every candidate with exact ray queries to every vertex (the "
-    "reference path; about 10x slower). By default candidates are scored on a sample of "
-    "16384 vertices (from a per-scene sky table when above the mesh) and the best few "
-    "re-scored exactly.")
-ORIGIN_OPTION = typer.Option(
-    None, "--origin", help="LAT,LON,ALT (degrees, degrees, metres) of the mesh frame's origin, "
-    "for geotagged photos; default: the camera file's origin, else the first photo.")
-RESUME_OPTION = typer.Option(
-    False, "--resume", help="Go on with an interrupted run of the same command, inputs and "
-    "options in the same --out (its checkpoint.json), instead of starting over.")
-CAMERA_MODEL_OPTION = typer.Option(
-    None, "--camera-model", help="WIDTH_PX,HEIGHT_PX,HFOV_DEG of the camera, needed when "
-    "--cameras is a pose CSV (name,x,y,z,pitch_deg,yaw_deg).")
 MESH_HELP = "Scene mesh (PLY, OBJ, STL or GLB), metres, the same frame as the cameras."
 CAMERAS_HELP = ("The cameras already placed: our camera file (JSON, see README) or pose CSV, a "
                 "folder of DJI photos, a COLMAP model, an OpenDroneMap/OpenSfM project, a "
                 "Metashape .xml or a NeRF transforms.json (told from the path).")
+
+MeshArgument = Annotated[Path, typer.Argument(help=MESH_HELP)]
+CamerasOption = Annotated[Path, typer.Option("--cameras", help=CAMERAS_HELP)]
+OutFolderOption = Annotated[Path, typer.Option("--out", help="Output folder (created if "
+                                                              "needed).")]
+ExactOption = Annotated[bool, typer.Option(
+    "--exact", help="Score every candidate with exact ray queries to every vertex (the "
+    "reference path; about 10x slower). By default candidates are scored on a sample of "
+    "16384 vertices (from a per-scene sky table when above the mesh) and the best few "
+    "re-scored exactly.")]
+OriginOption = Annotated[str | None, typer.Option(
+    "--origin", help="LAT,LON,ALT (degrees, degrees, metres) of the mesh frame's origin, "
+    "for geotagged photos; default: the camera file's origin, else the first photo.")]
+ResumeOption = Annotated[bool, typer.Option(
+    "--resume", help="Go on with an interrupted run of the same command, inputs and "
+    "options in the same --out (its checkpoint.json), instead of starting over.")]
+CameraModelOption = Annotated[str | None, typer.Option(
+    "--camera-model", help="WIDTH_PX,HEIGHT_PX,HFOV_DEG of the camera, needed when "
+    "--cameras is a pose CSV (name,x,y,z,pitch_deg,yaw_deg).")]
+ThreadsOption = Annotated[int | None, typer.Option("--threads", help="Threads (default: all "
+                                                                      "cores).")]

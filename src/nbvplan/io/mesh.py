@@ -28,13 +28,6 @@ _PLY_VERTEX_PROPERTIES = frozenset({"x", "y", "z", "red", "green", "blue", "alph
 
 # Matplotlib's "jet" colormap as piecewise-linear (position, value) anchors per channel
 # (matplotlib's _cm._jet_data), so that colouring needs no matplotlib import.
-_JET_ANCHORS = (
-    ((0.0, 0.0), (0.35, 0.0), (0.66, 1.0), (0.89, 1.0), (1.0, 0.5)),
-    ((0.0, 0.0), (0.125, 0.0), (0.375, 1.0), (0.64, 1.0), (0.91, 0.0), (1.0, 0.0)),
-    ((0.0, 0.5), (0.11, 1.0), (0.34, 1.0), (0.65, 0.0), (1.0, 0.0)),
-)
-
-
 def load_scene(path: str | os.PathLike) -> Scene:
     """Read a mesh file into a validated :class:`~nbvplan.scene.Scene`.
 
@@ -174,43 +167,6 @@ def write_ply(path: str | os.PathLike, vertices_m, faces, *, face_labels=None,
             os.fsync(handle.fileno())
     except OSError as exc:
         raise InputError(source, "file", f"cannot write ({exc.strerror or exc})") from None
-
-
-def coverage_colors(counts, max_count: int | None = None) -> np.ndarray:
-    """Colour vertices by how many cameras see them: dark blue for none, dark red for many.
-
-    The colormap is matplotlib's "jet" (computed here, no matplotlib import) over the scale
-    ``0 .. max(max(counts), 1)``: 0 is dark blue, the largest count dark red, and an all-zero
-    input stays dark blue rather than dividing by zero. Pass ``max_count`` to share one scale
-    between several meshes; counts above it are drawn as it.
-
-    Parameters
-    ----------
-    counts : (N,) int or float, >= 0, cameras seeing each vertex
-    max_count : the count drawn dark red (>= 1); default the largest count
-
-    Returns
-    -------
-    (N, 4) uint8 RGBA, alpha 255.
-    """
-    values = _float_array(counts, "", "counts")
-    if values.ndim != 1:
-        raise InputError("", "counts", f"expected shape (N,), got {values.shape}")
-    if not np.isfinite(values).all() or (values.size and values.min() < 0):
-        raise InputError("", "counts", "must be finite and >= 0")
-    if max_count is None:
-        scale = max(float(values.max()) if values.size else 0.0, 1.0)
-    else:
-        if isinstance(max_count, bool) or not isinstance(max_count, int | float | np.number) \
-                or not np.isfinite(max_count) or max_count < 1:
-            raise InputError("", "max_count", f"must be a number >= 1, got {max_count!r}")
-        scale = float(max_count)
-    position = np.clip(values / scale, 0.0, 1.0)
-    rgba = np.full((len(values), 4), 255, dtype=np.uint8)
-    for channel, anchors in enumerate(_JET_ANCHORS):
-        xs, ys = zip(*anchors, strict=True)
-        rgba[:, channel] = np.round(np.interp(position, xs, ys) * 255.0).astype(np.uint8)
-    return rgba
 
 
 # --- reading helpers -----------------------------------------------------------------------

@@ -35,10 +35,9 @@ from importlib import resources
 import numpy as np
 
 from nbvplan.camera import Camera
+from nbvplan.coverage import coverage_colors, coverage_shares
 from nbvplan.errors import InputError
 from nbvplan.flight import Route
-from nbvplan.io.mesh import coverage_colors
-from nbvplan.planner import coverage_shares
 
 DEFAULT_MAX_FACES = 150_000
 """Most triangles the browser gets by default: a 150k-face mesh (about 2 MB of data) opens in

@@ -17,9 +17,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nbvplan.camera import Camera
+from nbvplan.checks import check_integer
 from nbvplan.errors import InputError
 from nbvplan.optimize import EvolutionConfig
-from nbvplan.planner import DEFAULT_AREA_MARGIN_M, PlannerConfig, default_bounds, plan_views
+from nbvplan.planner import (
+    DEFAULT_AREA_MARGIN_M,
+    DEFAULT_PITCH_RANGE_DEG,
+    PlannerConfig,
+    default_bounds,
+    plan_views,
+)
 from nbvplan.sim.baselines import oblique_grid_views, random_nadir_views, random_views
 from nbvplan.sim.forest import (
     DEFAULT_NADIR_ALTITUDE_M,
@@ -57,7 +64,7 @@ class StudyConfig:
     default sampled search."""
     nadir_altitude_m: float = DEFAULT_NADIR_ALTITUDE_M
     """Altitude of the initial grid and of the nadir and oblique baselines, above ground."""
-    pitch_range_deg: tuple[float, float] = (-90.0, -20.0)
+    pitch_range_deg: tuple[float, float] = DEFAULT_PITCH_RANGE_DEG
     """Gimbal pitch range of the planned and random views."""
     area_margin_m: float = DEFAULT_AREA_MARGIN_M
     """How far outside the area the planned and random views may stand, metres."""
@@ -68,9 +75,8 @@ class StudyConfig:
 
     def __post_init__(self) -> None:
         for name in ("runs", "views"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise InputError("", name, f"must be an integer >= 1, got {value!r}")
+            check_integer(name, getattr(self, name), 1)
+        check_integer("seed", self.seed, 0)
         if not self.methods:
             raise InputError("", "methods", "choose at least one method")
         unknown = [m for m in self.methods if m not in ALL_METHODS]
@@ -244,12 +250,12 @@ def run_study(config: StudyConfig, jobs: int | None = None, scheduler: str | Non
         try:
             from dask.distributed import Client
         except ImportError:
-            raise InputError("--scheduler", "", "needs the cluster extra: "
+            raise InputError("", "scheduler", "needs the cluster extra: "
                              "pip install 'nbvplan[cluster]'") from None
         try:
             client = Client(scheduler, timeout="10s")
         except (OSError, TimeoutError, ValueError) as exc:
-            raise InputError("--scheduler", "", f"cannot reach {scheduler} ({exc})") from None
+            raise InputError("", "scheduler", f"cannot reach {scheduler} ({exc})") from None
         with client, parallel_backend("dask"):
             return _collect(Parallel(return_as="generator_unordered")(
                 delayed(run_once)(config, run, 1) for run in todo), on_run)

@@ -5,25 +5,10 @@ import json
 import numpy as np
 import pytest
 import trimesh
-from conftest import toy_forest, write_toy_inputs
-from typer.testing import CliRunner
+from conftest import FAST, K, run, toy_forest
 
-from nbvplan.camera import Camera, Intrinsics
-from nbvplan.cli import app
+from nbvplan.camera import Camera
 from nbvplan.io.cameras import CameraFile, CameraRecord, read_camera_file, write_camera_file
-
-K = Intrinsics.from_hfov(160, 120, 70.0)
-FAST = ["--population", "12", "--generations", "3"]
-
-
-@pytest.fixture
-def inputs(tmp_path):
-    return write_toy_inputs(tmp_path, intrinsics=K)
-
-
-def run(*args):
-    result = CliRunner().invoke(app, [str(a) for a in args])
-    return result
 
 
 def test_plan_end_to_end_and_replan_from_its_output(inputs, tmp_path):

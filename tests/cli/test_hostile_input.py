@@ -7,7 +7,7 @@ import struct
 
 import numpy as np
 import pytest
-from test_cli import FAST, inputs, run  # noqa: F401  (inputs is a fixture)
+from conftest import FAST, run
 
 HEADER = ("ply\nformat ascii 1.0\nelement vertex 3\nproperty double x\nproperty double y\n"
           "property double z\nelement face {faces}\nproperty list uchar int vertex_indices\n"

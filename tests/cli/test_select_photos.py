@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pymap3d
 from camera_formats import dji_attributes, dji_xmp, write_dji_jpeg
-from test_cli import run
+from conftest import run
 
 from nbvplan.io.cameras import CameraFile, CameraRecord, GeoOrigin, write_camera_file
 from nbvplan.io.mesh import load_scene, write_ply

@@ -2,8 +2,7 @@
 
 import numpy as np
 import pytest
-from conftest import write_toy_inputs
-from test_cli import FAST, K, run
+from conftest import FAST, K, run, write_toy_inputs
 
 from nbvplan.io.cameras import read_camera_file
 

@@ -136,8 +136,7 @@ def test_report_of_a_study_folder(study_folder, tmp_path):
 
 
 def test_default_face_limit_is_the_report_modules():
-    from nbvplan.cli_report import report
-
+    from nbvplan.cli.report import report
     from nbvplan.report.html import DEFAULT_MAX_FACES
 
     assert inspect.signature(report).parameters["max_faces"].default == DEFAULT_MAX_FACES

@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 import pytest
-from test_cli import FAST, inputs, run  # noqa: F401  (inputs is a fixture)
+from conftest import FAST, run
 
 from nbvplan.io.cameras import read_camera_file
 
@@ -94,7 +94,7 @@ def test_ctrl_c_says_how_to_resume(inputs, tmp_path):  # noqa: F811
 
 
 def test_select_resumes_after_its_first_pick(inputs, tmp_path):  # noqa: F811
-    from test_cli import K
+    from conftest import K
 
     from nbvplan.camera import Camera
     from nbvplan.io.cameras import CameraFile, CameraRecord, write_camera_file

@@ -1,0 +1,276 @@
+"""``nbvplan forest``, ``render``, ``simulate`` and ``demo``: the simulator and the study.
+
+``simulate`` and ``demo`` parse their options into a :class:`~nbvplan.sim.study.StudyConfig`
+and call :func:`nbvplan.runs.study.run_study_folder`; ``forest`` and ``render`` are small
+enough to call the simulator and the file writers themselves.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import typer
+
+from nbvplan.checks import check_integer
+from nbvplan.cli.app import app
+from nbvplan.cli.common import (
+    CameraModelOption,
+    CamerasOption,
+    ExactOption,
+    LazyProgress,
+    MeshArgument,
+    OutFolderOption,
+    ResumeOption,
+    camera_source,
+    console,
+    handles_input_errors,
+    option_errors,
+    out_console,
+    progress_bars,
+    warnings_as_lines,
+)
+from nbvplan.errors import InputError
+from nbvplan.optimize import EvolutionConfig
+from nbvplan.sim.forest import DEFAULT_NADIR_ALTITUDE_M, ForestConfig
+from nbvplan.sim.study import ALL_METHODS, StudyConfig
+
+FOREST_DEFAULTS = ForestConfig()
+STUDY_DEFAULTS = StudyConfig()
+EVOLUTION_DEFAULTS = EvolutionConfig()
+FOREST_OPTION_NAMES = {"n_targets": "--targets", "terrain_relief_m": "--relief",
+                       "trees_per_hectare": "--trees-per-ha", "altitude_m": "--altitude"}
+STUDY_OPTION_NAMES = {"methods": "--fitness"}
+DEMO_METHODS = ("visibility", "geometry", "random", "nadir", "oblique-grid")
+"""The demo's methods: both fitnesses and the three baselines."""
+
+
+@app.command()
+@handles_input_errors
+def forest(
+    out: OutFolderOption,
+    seed: Annotated[int, typer.Option("--seed", help="Forest seed; the same seed, the same "
+                                                     "forest.")] = 0,
+    targets: Annotated[int, typer.Option("--targets", help="Hidden people under the crowns.")
+                       ] = FOREST_DEFAULTS.n_targets,
+    trees_per_ha: Annotated[float, typer.Option("--trees-per-ha", help="Tree density.")
+                            ] = FOREST_DEFAULTS.trees_per_hectare,
+    relief: Annotated[float, typer.Option("--relief", help="Terrain relief amplitude in "
+                                                           "metres.")
+                      ] = FOREST_DEFAULTS.terrain_relief_m,
+    altitude: Annotated[float, typer.Option("--altitude", help="Altitude of the 6 x 6 nadir "
+                                            "grid above ground, metres.")
+                        ] = DEFAULT_NADIR_ALTITUDE_M,
+) -> None:
+    """Generate a random forest with hidden targets and its 36 initial nadir cameras.
+
+    Writes scene.ply (no targets), targets.ply, targets.json, cameras.json, top.png and
+    oblique.png. Example: nbvplan forest --seed 1 --out forest1/
+    """
+    from nbvplan.camera import Camera
+    from nbvplan.io.atomic import ensure_writable_dir
+    from nbvplan.io.cameras import CameraFile, CameraRecord, write_camera_file
+    from nbvplan.io.forest_files import write_forest, write_png
+    from nbvplan.sim.forest import default_intrinsics, generate_forest, initial_nadir_cameras
+    from nbvplan.sim.render import render
+
+    with option_errors(FOREST_OPTION_NAMES):
+        check_integer("seed", seed, 0)
+        config = dataclasses.replace(FOREST_DEFAULTS, n_targets=targets,
+                                     terrain_relief_m=relief, trees_per_hectare=trees_per_ha)
+        out_dir = ensure_writable_dir(out)
+        generated = generate_forest(config, np.random.default_rng(seed))
+        intrinsics = default_intrinsics()
+        initial = initial_nadir_cameras(generated, intrinsics, altitude)
+    written = write_forest(out_dir, generated, seed)
+    write_camera_file(out_dir / "cameras.json", CameraFile(
+        intrinsics=intrinsics, cameras=tuple(CameraRecord(c, "initial") for c in initial)))
+    x0, y0, x1, y1 = generated.area_m
+    centre = ((x0 + x1) / 2, (y0 + y1) / 2)
+    top_height = float(generated.scene.bounds_m[1, 2])
+    views = {"top.png": Camera((centre[0], centre[1], top_height + 1.2 * (x1 - x0)), -90, 0,
+                               intrinsics.scaled(1.5)),
+             "oblique.png": Camera((centre[0], y0 - 0.8 * (y1 - y0), top_height + 0.6 * (x1 - x0)),
+                                   -35, 0, intrinsics.scaled(1.5))}
+    scene = generated.scene_with_targets()
+    for name, camera in views.items():
+        write_png(out_dir / name, render(scene, camera, generated.face_target_ids()).rgb)
+    out_console.print(f"forest: {generated.scene.n_faces} faces, {len(generated.trees)} trees, "
+                      f"{len(generated.targets)} targets; wrote "
+                      f"{', '.join(p.name for p in written)}, cameras.json, top.png, oblique.png "
+                      f"in {out_dir}")
+
+
+@app.command("render")
+@handles_input_errors
+def render_views(
+    mesh: MeshArgument,
+    cameras: CamerasOption,
+    out: Annotated[Path, typer.Option("--out", help="Output folder for one PNG per camera.")],
+    names: Annotated[str | None, typer.Option(
+        "--names", help="Comma-separated camera names (default: the planned cameras, else "
+        "all).")] = None,
+    targets: Annotated[Path | None, typer.Option("--targets", help="Targets mesh "
+                                                 "(targets.ply) to show.")] = None,
+    scale: Annotated[float, typer.Option("--scale", help="Resolution relative to the "
+                                                         "camera's.")] = 1.0,
+    camera_model: CameraModelOption = None,
+    seed: Annotated[int, typer.Option("--seed", help="Unused (rendering is "
+                                                     "deterministic).")] = 0,
+) -> None:
+    """Render chosen cameras of a plan as shaded PNGs (ground brown, foliage green, targets red).
+
+    Example: nbvplan render forest/scene.ply --cameras plan/plan.json --targets forest/targets.ply
+    --out renders/
+    """
+    from nbvplan.camera import Camera
+    from nbvplan.io.atomic import ensure_writable_dir
+    from nbvplan.io.forest_files import load_scene_with_targets, write_png
+    from nbvplan.runs.inputs import read_camera_source
+    from nbvplan.sim.render import render
+
+    with option_errors():
+        check_integer("seed", seed, 0)
+    if not (math.isfinite(scale) and 0 < scale <= 8):
+        raise InputError("--scale", "", f"must be in (0, 8], got {scale}")
+    with warnings_as_lines():
+        camera_file = read_camera_source(camera_source(cameras, camera_model))
+    records = list(camera_file.cameras)
+    if names:
+        wanted = [n.strip() for n in names.split(",") if n.strip()]
+        by_name = {r.camera.name: r for r in records}
+        missing = [n for n in wanted if n not in by_name]
+        if missing:
+            raise InputError(str(cameras), "--names", f"no camera named {', '.join(missing)}")
+        records = [by_name[n] for n in wanted]
+    elif any(r.role == "planned" for r in records):
+        records = [r for r in records if r.role == "planned"]
+    scene = load_scene_with_targets(mesh, targets)
+    out_dir = ensure_writable_dir(out)
+    used_stems: set[str] = set()
+    with progress_bars() as progress:
+        task = progress.add_task("renders", total=len(records), info="")
+        for record in records:
+            original = record.camera
+            camera = Camera(original.position_m, original.pitch_deg, original.yaw_deg,
+                            original.intrinsics.scaled(scale), original.name)
+            stem = _file_stem(camera.name)
+            while stem in used_stems:  # two names that map to one file name
+                stem += "_"
+            used_stems.add(stem)
+            write_png(out_dir / f"{stem}.png", render(scene, camera).rgb)
+            progress.update(task, advance=1, info=camera.name)
+    out_console.print(f"wrote {len(records)} renders to {out_dir}")
+
+
+def _file_stem(name: str) -> str:
+    """A camera name as a safe file name."""
+    stem = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name).strip(".")
+    return stem or "camera"
+
+
+@app.command()
+@handles_input_errors
+def simulate(
+    out: OutFolderOption,
+    runs: Annotated[int, typer.Option("--runs", help="Independent random forests.")
+                    ] = STUDY_DEFAULTS.runs,
+    views: Annotated[int, typer.Option("--views", help="Views added per method and forest.")
+                     ] = STUDY_DEFAULTS.views,
+    fitness: Annotated[str, typer.Option(
+        "--fitness", help="Comma-separated methods: visibility, geometry, ground-visibility "
+        "(J_v on the ground only) and the baselines random, nadir, oblique-grid.")
+    ] = ",".join(STUDY_DEFAULTS.methods),
+    population: Annotated[int, typer.Option("--population", help="EA population size.")
+                          ] = EVOLUTION_DEFAULTS.population,
+    generations: Annotated[int, typer.Option("--generations", help="EA generations.")
+                           ] = EVOLUTION_DEFAULTS.generations,
+    jobs: Annotated[int | None, typer.Option("--jobs", help="Parallel runs (default: all "
+                                                            "cores).")] = None,
+    scheduler: Annotated[str | None, typer.Option(
+        "--scheduler", help="Dask scheduler address, e.g. tcp://host:8786 (needs "
+        "nbvplan[cluster]).")] = None,
+    exact: ExactOption = False,
+    resume: ResumeOption = False,
+    seed: Annotated[int, typer.Option("--seed", help="Study seed (forests and searches).")
+                    ] = STUDY_DEFAULTS.seed,
+) -> None:
+    """Run the paper's simulated study: planned views against baselines on random forests.
+
+    Writes results.json, summary.md and the figures; results.json after every finished run,
+    so --resume goes on with the runs not finished. Example:
+    nbvplan simulate --runs 18 --views 20 --fitness visibility,geometry --out study/
+    """
+    with option_errors(STUDY_OPTION_NAMES):
+        config = _study_config(runs, views, _parse_methods(fitness), population, generations,
+                               seed, exact)
+        if jobs is not None:
+            check_integer("jobs", jobs, 1)
+    command = "nbvplan simulate " + " ".join(a for a in sys.argv[2:] if a != "--resume") \
+        if len(sys.argv) > 2 else None
+    _run_study(out, config, jobs, scheduler, command, resume)
+
+
+@app.command()
+@handles_input_errors
+def demo(
+    out: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("demo-out"),
+    views: Annotated[int, typer.Option("--views", help="Views planned per fitness.")
+                     ] = STUDY_DEFAULTS.views,
+    exact: ExactOption = False,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the forest and the searches.")
+                    ] = STUDY_DEFAULTS.seed,
+) -> None:
+    """One simulated forest, both fitness functions and the baselines: figures and summary.
+
+    Takes about half a minute on 2 cores. Example: nbvplan demo --out demo-out/
+    """
+    with option_errors(STUDY_OPTION_NAMES):
+        config = _study_config(1, views, DEMO_METHODS, EVOLUTION_DEFAULTS.population,
+                               EVOLUTION_DEFAULTS.generations, seed, exact)
+    _run_study(out, config, None, None, f"nbvplan demo --views {views} --seed {seed}"
+               + (" --exact" if exact else ""))
+
+
+def _parse_methods(text: str) -> tuple[str, ...]:
+    methods = tuple(m.strip() for m in text.split(",") if m.strip())
+    unknown = [m for m in methods if m not in ALL_METHODS]
+    if not methods or unknown:
+        raise InputError("--fitness", "", f"unknown method {', '.join(unknown) or '(none)'}; "
+                         f"choose from {', '.join(ALL_METHODS)}")
+    return methods
+
+
+def _study_config(runs, views, methods, population, generations, seed, exact) -> StudyConfig:
+    return StudyConfig(runs=runs, views=views, methods=methods, seed=seed, exact=exact,
+                       evolution=EvolutionConfig(population=population,
+                                                 generations=generations))
+
+
+def _run_study(out: Path, config: StudyConfig, jobs, scheduler, command,
+               resume: bool = False) -> None:
+    from nbvplan.runs.study import run_study_folder
+
+    with LazyProgress() as progress:
+        task = None
+
+        def on_start(n_done: int) -> None:
+            nonlocal task
+            task = progress.add_task("runs", total=config.runs, completed=n_done)
+
+        def on_run(result, n_finished: int) -> None:
+            progress.update(task, advance=1, info=f"run {result.run}: {result.seconds:.0f} s")
+            if not console.is_terminal:
+                console.print(f"run {result.run} finished in {result.seconds:.0f} s "
+                              f"({n_finished} of {config.runs})")
+
+        with option_errors():
+            run = run_study_folder(config, out, jobs, scheduler, command, resume, on_run,
+                                   on_start)
+    out_console.print(run.summary_md)
+    out_console.print(f"wrote results.json, summary.md and {len(run.written) - 2} figures in "
+                      f"{run.out_dir}")

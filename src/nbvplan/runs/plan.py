@@ -1,0 +1,179 @@
+"""The ``plan`` run: next best views by the evolutionary search, saved view by view.
+
+Writes ``plan.json`` (initial cameras, then the planned ones) and ``checkpoint.json`` after
+every view, and ``convergence.png`` at the end; with ``resume`` it goes on after the last view
+an interrupted run with the same inputs and options saved.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from nbvplan.checks import check_integer, check_number
+from nbvplan.errors import InputError
+from nbvplan.fitness import FITNESS_KINDS
+from nbvplan.io.atomic import ensure_writable_dir
+from nbvplan.io.cameras import CameraFile, CameraRecord, write_camera_file
+from nbvplan.io.checkpoint import input_fingerprint
+from nbvplan.io.plan_file import plan_camera_file
+from nbvplan.optimize import EvolutionConfig, GenerationStats, SearchBounds
+from nbvplan.planner import (
+    DEFAULT_AREA_MARGIN_M,
+    DEFAULT_PITCH_RANGE_DEG,
+    ROI_KINDS,
+    Plan,
+    PlannedView,
+    PlannerConfig,
+    default_bounds,
+    plan_views,
+)
+from nbvplan.runs.inputs import CameraSource, load_planning_inputs
+from nbvplan.runs.resume import PLAN_NAME, PlanProgress, free_view_names, resume_views
+
+MAX_MARGIN_M = 1e4
+"""Largest margin around the mesh footprint, metres."""
+
+
+@dataclass(frozen=True)
+class PlanOptions:
+    """What ``plan`` plans and how; the defaults are the command line's."""
+
+    views: int = 20
+    """How many next best views to plan."""
+    fitness: str = "visibility"
+    """One of :data:`~nbvplan.fitness.FITNESS_KINDS`: J_v (visibility) or J_d (geometry)."""
+    area_m: tuple[float, float, float, float] | None = None
+    """Camera x/y bounds (x0, y0, x1, y1), metres; None: the mesh footprint grown by
+    ``margin_m``."""
+    margin_m: float = DEFAULT_AREA_MARGIN_M
+    """How far the default x/y bounds extend beyond the mesh footprint, metres."""
+    z_range_m: tuple[float, float] | None = None
+    """Camera altitude band in the mesh frame; None: the planner's default band."""
+    pitch_range_deg: tuple[float, float] = DEFAULT_PITCH_RANGE_DEG
+    """Gimbal pitch range, degrees (-90 = nadir)."""
+    roi: str = "all"
+    """One of :data:`~nbvplan.planner.ROI_KINDS`: the vertices the fitness counts."""
+    evolution: EvolutionConfig = field(default_factory=EvolutionConfig)
+    """The evolutionary search's settings."""
+    exact: bool = False
+    """Score every candidate exactly (the reference path)."""
+    n_threads: int | None = None
+    """Threads; None = every core. Never changes the plan."""
+    seed: int = 0
+    """Seed of the search; the same seed gives the same plan."""
+
+    def __post_init__(self) -> None:
+        check_integer("views", self.views, 1)
+        check_integer("seed", self.seed, 0)
+        if self.fitness not in FITNESS_KINDS:
+            raise InputError("", "fitness", f"must be one of {', '.join(FITNESS_KINDS)}, "
+                             f"got {self.fitness!r}")
+        if self.roi not in ROI_KINDS:
+            raise InputError("", "roi", f"must be one of {', '.join(ROI_KINDS)}, "
+                             f"got {self.roi!r}")
+        check_number("margin_m", self.margin_m, 0.0, MAX_MARGIN_M)
+        if self.n_threads is not None:
+            check_integer("n_threads", self.n_threads, 1)
+        # The ranges themselves are checked before anything is loaded.
+        area = self.area_m
+        SearchBounds(x_m=area[0::2] if area else (0, 1), y_m=area[1::2] if area else (0, 1),
+                     z_m=self.z_range_m or (0, 1), pitch_deg=self.pitch_range_deg)
+
+    def planner_config(self) -> PlannerConfig:
+        return PlannerConfig(fitness=self.fitness, n_threads=self.n_threads, exact=self.exact,
+                             evolution=self.evolution)
+
+    def fingerprint_options(self) -> dict:
+        """The options that change the plan, as JSON types (threads do not)."""
+        return {"views": self.views, "fitness": self.fitness, "area": self.area_m,
+                "margin": self.margin_m, "z_range": self.z_range_m,
+                "pitch_range": self.pitch_range_deg,
+                "population": self.evolution.population,
+                "generations": self.evolution.generations, "roi": self.roi,
+                "exact": self.exact, "seed": self.seed}
+
+
+class PlanListener:
+    """What a run tells as it goes; the command line draws progress bars from it."""
+
+    def started(self, n_done: int, n_total: int) -> None:
+        """Planning starts with ``n_done`` of ``n_total`` views already finished (resume)."""
+
+    def generation(self, step: int, stats: GenerationStats) -> None:
+        """One generation of the search for view ``step`` finished."""
+
+    def view(self, view: PlannedView) -> None:
+        """A view was placed (and saved)."""
+
+
+@dataclass(frozen=True)
+class PlanRun:
+    """What a plan run computed and wrote."""
+
+    plan: Plan
+    out_dir: Path
+    written: tuple[Path, ...]
+
+
+def source_fingerprint_options(source: CameraSource) -> dict:
+    """A camera source's reading options as JSON types, for the input fingerprint."""
+    model = source.camera_model
+    origin = source.origin
+    return {"camera_model": None if model is None else
+            [model.width_px, model.height_px, model.focal_px, model.cx_px, model.cy_px],
+            "origin": None if origin is None else
+            [origin.lat_deg, origin.lon_deg, origin.alt_m]}
+
+
+def run_plan(mesh: Path, cameras: CameraSource, options: PlanOptions, out: Path,
+             resume: bool = False, listener: PlanListener | None = None) -> PlanRun:
+    """Plan ``options.views`` views on ``mesh`` after ``cameras``, into the folder ``out``."""
+    listener = listener or PlanListener()
+    fingerprint = input_fingerprint("plan", [mesh, cameras.path], {
+        **options.fingerprint_options(), **source_fingerprint_options(cameras)})
+    inputs = load_planning_inputs(mesh, cameras)
+    out_dir = ensure_writable_dir(out)
+    placed, camera_file = inputs.placed, inputs.camera_file
+    bounds = default_bounds(inputs.scene, options.area_m, options.z_range_m,
+                            options.pitch_range_deg, margin_m=options.margin_m)
+    first_step = 1 + max((r.step or 0 for r in placed if r.role == "planned"), default=0)
+    names = free_view_names({r.camera.name for r in camera_file.cameras}, first_step,
+                            options.views)
+    rng = np.random.default_rng(options.seed)
+    done = resume_views(out_dir, "plan", fingerprint, rng, names) if resume else []
+    progress = PlanProgress(out_dir, "plan", fingerprint, camera_file, placed, done,
+                            options.views, rng)
+
+    def on_view(view: PlannedView) -> None:
+        progress.save(view)
+        listener.view(view)
+
+    listener.started(len(done), options.views)
+    plan = plan_views(inputs.scene, [r.camera for r in placed], camera_file.intrinsics,
+                      options.views, bounds, rng, options.planner_config(), roi=options.roi,
+                      on_view=on_view, on_generation=listener.generation,
+                      first_step=first_step, view_names=names, done=done)
+    written = write_plan_outputs(out_dir, plan, camera_file, placed)
+    return PlanRun(plan, out_dir, written)
+
+
+def write_plan_outputs(out_dir: Path, plan: Plan, camera_file: CameraFile,
+                       placed: list[CameraRecord]) -> tuple[Path, ...]:
+    """plan.json and, for the evolutionary search, convergence.png (first, middle and last
+    view's max and mean fitness per generation)."""
+    from nbvplan.report.figures import convergence_figure, representative_steps
+
+    write_camera_file(out_dir / PLAN_NAME, plan_camera_file(
+        plan.views, camera_file.intrinsics, placed, camera_file.origin))
+    written = [out_dir / PLAN_NAME]
+    if plan.views and plan.views[0].history:
+        by_step = {view.step: view for view in plan.views}
+        steps = [plan.views[i - 1].step for i in representative_steps(len(plan.views))]
+        convergence_figure({s: [(g.max_fitness, g.mean_fitness) for g in by_step[s].history]
+                            for s in steps}, out_dir / "convergence.png",
+                           title=f"EA convergence ({plan.fitness} fitness)")
+        written.append(out_dir / "convergence.png")
+    return tuple(written)

@@ -1,0 +1,138 @@
+"""The ``select`` run: the best of a finite set of candidate cameras, greedily (brute force).
+
+Writes ``plan.json`` and ``checkpoint.json`` after every pick, and at the end
+``ranking.csv``, the coverage of the initial cameras and of initial + selected as coloured
+PLYs (``coverage_initial.ply``, ``coverage_selected.ply``) and the two top-down pictures side
+by side (``coverage.png``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from nbvplan.checks import check_integer
+from nbvplan.coverage import coverage_colors, view_counts
+from nbvplan.errors import InputError
+from nbvplan.fitness import FITNESS_KINDS
+from nbvplan.io.atomic import ensure_writable_dir
+from nbvplan.io.checkpoint import input_fingerprint
+from nbvplan.io.mesh import write_ply
+from nbvplan.io.plan_file import write_ranking_csv
+from nbvplan.planner import ROI_KINDS, Plan, PlannedView, PlannerConfig, select_views
+from nbvplan.runs.inputs import CameraSource, load_planning_inputs, read_camera_source
+from nbvplan.runs.plan import PlanListener, source_fingerprint_options, write_plan_outputs
+from nbvplan.runs.resume import PlanProgress, resume_views
+from nbvplan.scene import Scene
+
+
+@dataclass(frozen=True)
+class SelectOptions:
+    """What ``select`` picks and how; the defaults are the command line's."""
+
+    views: int = 20
+    """How many candidates to pick (fewer when there are fewer)."""
+    fitness: str = "visibility"
+    """One of :data:`~nbvplan.fitness.FITNESS_KINDS`."""
+    roi: str = "all"
+    """One of :data:`~nbvplan.planner.ROI_KINDS`."""
+    n_threads: int | None = None
+    """Threads; None = every core."""
+
+    def __post_init__(self) -> None:
+        check_integer("views", self.views, 1)
+        if self.fitness not in FITNESS_KINDS:
+            raise InputError("", "fitness", f"must be one of {', '.join(FITNESS_KINDS)}, "
+                             f"got {self.fitness!r}")
+        if self.roi not in ROI_KINDS:
+            raise InputError("", "roi", f"must be one of {', '.join(ROI_KINDS)}, "
+                             f"got {self.roi!r}")
+        if self.n_threads is not None:
+            check_integer("n_threads", self.n_threads, 1)
+
+
+@dataclass(frozen=True)
+class SelectRun:
+    """What a select run computed and wrote."""
+
+    plan: Plan
+    n_candidates: int
+    """Candidates in the pool (those not already placed)."""
+    n_left_out: int
+    """Candidates left out because a placed camera has their name (the same photo)."""
+    seen_share_initial: float
+    """Share of mesh vertices the initial cameras see."""
+    seen_share_selected: float
+    """... and with the selected photos."""
+    out_dir: Path
+    written: tuple[Path, ...]
+
+
+def run_select(mesh: Path, cameras: CameraSource, candidates: CameraSource,
+               options: SelectOptions, out: Path, resume: bool = False,
+               listener: PlanListener | None = None) -> SelectRun:
+    """Pick up to ``options.views`` of ``candidates`` after ``cameras``, into ``out``."""
+    listener = listener or PlanListener()
+    inputs = load_planning_inputs(mesh, cameras)
+    camera_file = inputs.camera_file
+    # Geotagged candidates go into the frame of the cameras already placed.
+    candidate_file = read_camera_source(candidates, role="candidate",
+                                        origin=candidates.origin or camera_file.origin,
+                                        photo_frame=inputs.photo_frame)
+    out_dir = ensure_writable_dir(out)
+    placed = inputs.placed
+    placed_names = {r.camera.name for r in placed}
+    # A candidate named like a placed camera is that photo again: it is placed already.
+    pool = [r.camera for r in candidate_file.cameras if r.camera.name not in placed_names]
+    if not pool:
+        raise InputError(str(candidates.path), "cameras", "every candidate is already placed")
+    config = PlannerConfig(fitness=options.fitness, n_threads=options.n_threads)
+    fingerprint = input_fingerprint("select", [mesh, cameras.path, candidates.path], {
+        "views": options.views, "fitness": options.fitness, "roi": options.roi,
+        **source_fingerprint_options(cameras)})
+    done: list[PlannedView] = []
+    if resume:
+        index_of = {camera.name: i for i, camera in enumerate(pool)}
+        done = [dataclasses.replace(view, candidate_index=index_of.get(view.camera.name))
+                for view in resume_views(out_dir, "select", fingerprint, None, [])]
+    total = min(options.views, len(pool))
+    progress = PlanProgress(out_dir, "select", fingerprint, camera_file, placed, done, total)
+
+    def on_view(view: PlannedView) -> None:
+        progress.save(view)
+        listener.view(view)
+
+    listener.started(len(done), total)
+    plan = select_views(inputs.scene, [r.camera for r in placed], pool, options.views, config,
+                        roi=options.roi, on_view=on_view, done=done)
+    written = list(write_plan_outputs(out_dir, plan, camera_file, placed))
+    write_ranking_csv(out_dir / "ranking.csv", plan)
+    written.append(out_dir / "ranking.csv")
+    shares, coverage_files = write_selection_coverage(out_dir, inputs.scene, plan,
+                                                      options.n_threads)
+    return SelectRun(plan, len(pool), len(candidate_file.cameras) - len(pool), *shares,
+                     out_dir, (*written, *coverage_files))
+
+
+def write_selection_coverage(out_dir: Path, scene: Scene, plan: Plan, n_threads: int | None
+                             ) -> tuple[tuple[float, float], tuple[Path, ...]]:
+    """Coverage of the initial cameras and of initial + selected: a coloured PLY of each and
+    the two top-down pictures side by side; returns the share of vertices each sees."""
+    from nbvplan.report.figures import coverage_figure
+
+    before = view_counts(scene, plan.initial, n_threads=n_threads)
+    after = before + view_counts(scene, [v.camera for v in plan.views], n_threads=n_threads)
+    scale = max(int(after.max()), 1)
+    written = []
+    for name, counts in (("coverage_initial.ply", before), ("coverage_selected.ply", after)):
+        write_ply(out_dir / name, scene.vertices_m, scene.faces, face_labels=scene.face_labels,
+                  vertex_colors=coverage_colors(counts, scale),
+                  vertex_scalars={"camera_count": counts.astype(np.float32)})
+        written.append(out_dir / name)
+    coverage_figure(scene.vertices_m, scene.faces,
+                    {"initial": before, "initial + selected": after}, out_dir / "coverage.png")
+    written.append(out_dir / "coverage.png")
+    return (float(np.mean(before > 0)), float(np.mean(after > 0))), tuple(written)
