@@ -1,8 +1,8 @@
 """Pinhole camera on a roll-free gimbal: pose, projection, in-image test, projection Jacobian.
 
-Frames (see DESIGN.md): the world is local ENU in metres (x east, y north, z up); the camera
-frame is OpenCV's (x right, y down, z forward). A pose is a position, a gimbal pitch (0 = horizon,
--90 = nadir) and a compass yaw (degrees clockwise from north, +y); roll is fixed at 0.
+Frames (docs/architecture.md): the world is local ENU in metres (x east, y north, z up); the
+camera frame is OpenCV's (x right, y down, z forward). A pose is a position, a gimbal pitch
+(0 = horizon, -90 = nadir) and a compass yaw (degrees clockwise from north, +y); roll is fixed at 0.
 Degrees live only in the public fields (``*_deg``); the maths below works in radians.
 """
 
@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from nbvplan.checks import check_integer, check_number
 from nbvplan.errors import InputError
 
 PITCH_LIMIT_DEG = 90.0
@@ -45,29 +46,22 @@ class Intrinsics:
 
     def __post_init__(self) -> None:
         for name in ("width_px", "height_px"):
-            _check_image_size(name, getattr(self, name))
-        if not _finite_positive(self.focal_px):
-            raise InputError("", "focal_px", f"must be a finite number > 0, got {self.focal_px!r}")
+            object.__setattr__(self, name,
+                               check_integer(name, getattr(self, name), 1, MAX_IMAGE_SIDE_PX))
+        object.__setattr__(self, "focal_px",
+                           check_number("focal_px", self.focal_px, 0.0, low_open=True))
         if self.cx_px is None:
             object.__setattr__(self, "cx_px", self.width_px / 2.0)
         if self.cy_px is None:
             object.__setattr__(self, "cy_px", self.height_px / 2.0)
         for name in ("cx_px", "cy_px"):
-            value = getattr(self, name)
-            if not (_is_number(value) and math.isfinite(float(value))):
-                raise InputError("", name, f"must be a finite number, got {value!r}")
-            object.__setattr__(self, name, float(value))
-        object.__setattr__(self, "focal_px", float(self.focal_px))
-        object.__setattr__(self, "width_px", int(self.width_px))
-        object.__setattr__(self, "height_px", int(self.height_px))
+            object.__setattr__(self, name, check_number(name, getattr(self, name)))
 
     @classmethod
     def from_hfov(cls, width_px: int, height_px: int, hfov_deg: float) -> Intrinsics:
         """Intrinsics from a horizontal field of view in degrees, in (0, 180)."""
-        if not (_is_number(hfov_deg) and math.isfinite(hfov_deg)
-                and MIN_HFOV_DEG <= hfov_deg < 180.0):
-            raise InputError("", "hfov_deg", f"must be in (0, 180) degrees, got {hfov_deg!r}")
-        _check_image_size("width_px", width_px)
+        check_number("hfov_deg", hfov_deg, MIN_HFOV_DEG, 180.0, high_open=True)
+        check_integer("width_px", width_px, 1, MAX_IMAGE_SIDE_PX)
         focal_px = (width_px / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
         return cls(width_px=width_px, height_px=height_px, focal_px=focal_px)
 
@@ -90,23 +84,6 @@ class Intrinsics:
             cx_px=self.cx_px * factor,
             cy_px=self.cy_px * factor,
         )
-
-
-def _is_number(value: object) -> bool:
-    """A real number that is not a bool (JSON's true must not pass as 1)."""
-    return (isinstance(value, int | float | np.floating | np.integer)
-            and not isinstance(value, bool))
-
-
-def _finite_positive(value: object) -> bool:
-    return _is_number(value) and math.isfinite(float(value)) and float(value) > 0
-
-
-def _check_image_size(name: str, value: object) -> None:
-    if (isinstance(value, bool) or not isinstance(value, int | np.integer)
-            or not 0 < value <= MAX_IMAGE_SIDE_PX):
-        raise InputError("", name, f"must be an integer in 1..{MAX_IMAGE_SIDE_PX}, "
-                         f"got {value!r}")
 
 
 def rotation_cam_from_world(pitch_rad: np.ndarray | float,
@@ -162,12 +139,7 @@ class Camera:
             raise InputError("", "position_m", f"must be finite, got {position}")
         object.__setattr__(self, "position_m", position)
         for name, limit in (("pitch_deg", PITCH_LIMIT_DEG), ("yaw_deg", YAW_LIMIT_DEG)):
-            value = getattr(self, name)
-            if not _is_number(value):
-                raise InputError("", name, f"must be a number, got {value!r}")
-            if not math.isfinite(float(value)) or abs(float(value)) > limit:
-                raise InputError("", name, f"must be within [-{limit:g}, {limit:g}], got {value!r}")
-            object.__setattr__(self, name, float(value))
+            object.__setattr__(self, name, check_number(name, getattr(self, name), -limit, limit))
         if not isinstance(self.intrinsics, Intrinsics):
             raise InputError("", "intrinsics", "must be an Intrinsics")
         rotation = rotation_cam_from_world(math.radians(self.pitch_deg), math.radians(self.yaw_deg))

@@ -8,10 +8,24 @@ never numbers here: JSON's ``true`` must not pass as 1.
 from __future__ import annotations
 
 import math
+import reprlib
 
 import numpy as np
 
 from nbvplan.errors import InputError
+
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxstring, _REPR.maxother, _REPR.maxlist, _REPR.maxdict = 2, 40, 40, 4, 4
+
+
+def short_repr(value: object, limit: int = 40) -> str:
+    """A short one-line repr of any input value, for error messages; depth- and
+    length-limited, so no input value can make it slow or recurse deeply."""
+    try:
+        text = _REPR.repr(value)
+    except (ValueError, RecursionError):  # e.g. an int beyond Python's str digit limit
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 def is_number(value: object) -> bool:
@@ -32,7 +46,7 @@ def check_number(field: str, value: object, low: float = -math.inf, high: float 
     The ends are closed unless ``low_open`` / ``high_open``; infinite ends only say "finite".
     """
     if not is_number(value):
-        raise InputError(source, field, f"must be a number, got {value!r}")
+        raise InputError(source, field, f"must be a number, got {short_repr(value)}")
     try:
         number = float(value)
     except OverflowError:  # an integer beyond float range
@@ -41,9 +55,10 @@ def check_number(field: str, value: object, low: float = -math.inf, high: float 
               and (number < high if high_open else number <= high))
     if not (math.isfinite(number) and inside):
         if math.isinf(low) and math.isinf(high):
-            raise InputError(source, field, f"must be finite, got {value!r}")
-        raise InputError(source, field, f"must be a number in "
-                         f"{_interval_text(low, high, low_open, high_open)}, got {value!r}")
+            raise InputError(source, field, f"must be finite, got {short_repr(value)}")
+        interval = _interval_text(low, high, low_open, high_open)
+        raise InputError(source, field, f"must be a number in {interval}, "
+                         f"got {short_repr(value)}")
     return number
 
 
@@ -53,7 +68,7 @@ def check_integer(field: str, value: object, low: int, high: int | None = None, 
     if (isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer)
             or value < low or (high is not None and value > high)):
         span = f">= {low}" if high is None else f"in {low}..{high}"
-        raise InputError(source, field, f"must be an integer {span}, got {value!r}")
+        raise InputError(source, field, f"must be an integer {span}, got {short_repr(value)}")
     return int(value)
 
 
@@ -64,9 +79,10 @@ def check_numbers(field: str, value: object, count: int, low: float = -math.inf,
     try:
         items = tuple(value)  # type: ignore[arg-type]
     except TypeError:
-        raise InputError(source, field, f"must be {count} numbers, got {value!r}") from None
+        raise InputError(source, field, f"must be {count} numbers, got {short_repr(value)}"
+                         ) from None
     if len(items) != count:
-        raise InputError(source, field, f"must be {count} numbers, got {value!r}")
+        raise InputError(source, field, f"must be {count} numbers, got {short_repr(value)}")
     return tuple(check_number(field, item, low, high, low_open=low_open, source=source)
                  for item in items)
 

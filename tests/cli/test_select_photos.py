@@ -74,8 +74,8 @@ def test_select_prefers_oblique_photos_to_redundant_nadir_ones(tmp_path):
 def test_photos_next_to_an_opendronemap_mesh_land_in_its_utm_grid_frame(tmp_path):
     from conftest import grid_plane
 
+    from nbvplan.io.camera_conversion import UtmGridFrame
     from nbvplan.io.cameras import read_camera_file
-    from nbvplan.io.sfm_formats import UtmGridFrame
 
     frame = UtmGridFrame(zone=32, north=True, easting_offset_m=424000.0,
                          northing_offset_m=5207000.0)

@@ -8,9 +8,9 @@ from camera_formats import assert_same_cameras, pose_of, write_colmap_binary, wr
 
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.errors import InputError
+from nbvplan.io.camera_conversion import CameraConversionWarning, SkippedCameraWarning
 from nbvplan.io.cameras import GeoOrigin
 from nbvplan.io.colmap import find_colmap_model, read_colmap
-from nbvplan.io.sfm_formats import CameraConversionWarning, SkippedCameraWarning
 
 K = Intrinsics(4000, 3000, 2900.0, 2010.5, 1497.0)
 NADIR = Camera((10.0, 20.0, 60.0), -90.0, 0.0, K, "DJI_0001.JPG")

@@ -11,9 +11,9 @@ from camera_formats import DJI_NAMESPACE, dji_attributes, dji_xmp, write_dji_jpe
 
 from nbvplan.camera import Intrinsics
 from nbvplan.errors import InputError
+from nbvplan.io.camera_conversion import CameraConversionWarning, SkippedCameraWarning
 from nbvplan.io.cameras import GeoOrigin, read_camera_file, write_camera_file
 from nbvplan.io.dji_photos import read_dji_photo, read_dji_photos
-from nbvplan.io.sfm_formats import CameraConversionWarning, SkippedCameraWarning
 
 ORIGIN = GeoOrigin(47.3712, 8.5417, 410.0)
 CALIBRATION = {"CalibratedFocalLength": "52.5", "CalibratedOpticalCenterX": "32.5",
@@ -157,7 +157,7 @@ def test_unusable_photos_are_skipped_with_a_warning_naming_each(tmp_path):
     assert "no gimbal angles" in skipped["no_gimbal.jpg"]
     assert "no gimbal angles" in skipped["no_xmp.jpg"]
     assert "GimbalPitchDegree: not a number" in skipped["bad_number.jpg"]
-    assert "pitch_deg: must be within [-90, 90]" in skipped["too_steep.jpg"]
+    assert "pitch_deg: must be a number in [-90, 90]" in skipped["too_steep.jpg"]
     assert "file: cannot read as a JPEG" in skipped["not_a_photo.jpg"]
     assert "exceeds limit" in skipped["huge.jpg"]
     assert all(m.endswith("; skipped") for m in skipped.values())

@@ -24,9 +24,9 @@ from hypothesis import strategies as st
 
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.errors import InputError
+from nbvplan.io.camera_conversion import read_odm_georeference
 from nbvplan.io.camera_sources import read_cameras
 from nbvplan.io.checkpoint import read_checkpoint, write_checkpoint
-from nbvplan.io.sfm_formats import read_odm_georeference
 from nbvplan.io.study_file import read_results_json
 from nbvplan.sim.study import StudyConfig
 

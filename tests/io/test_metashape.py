@@ -11,9 +11,9 @@ from camera_formats import assert_same_cameras, pose_of, write_metashape
 
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.errors import InputError
+from nbvplan.io.camera_conversion import CameraConversionWarning, SkippedCameraWarning
 from nbvplan.io.cameras import GeoOrigin
 from nbvplan.io.metashape import read_metashape
-from nbvplan.io.sfm_formats import CameraConversionWarning, SkippedCameraWarning
 
 K = Intrinsics(6000, 4000, 4200.0, 3012.0, 1990.0)
 

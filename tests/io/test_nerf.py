@@ -10,9 +10,9 @@ from PIL import Image
 
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.errors import InputError
+from nbvplan.io.camera_conversion import CameraConversionWarning, SkippedCameraWarning
 from nbvplan.io.cameras import GeoOrigin
 from nbvplan.io.nerf import read_nerf
-from nbvplan.io.sfm_formats import CameraConversionWarning, SkippedCameraWarning
 
 K = Intrinsics(800, 600, 700.0, 401.0, 299.5)
 

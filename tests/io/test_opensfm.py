@@ -11,9 +11,9 @@ from camera_formats import assert_same_cameras, opensfm_reconstruction, pose_of,
 
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.errors import InputError
+from nbvplan.io.camera_conversion import CameraConversionWarning, SkippedCameraWarning, UtmGridFrame
 from nbvplan.io.cameras import GeoOrigin
 from nbvplan.io.opensfm import read_opensfm
-from nbvplan.io.sfm_formats import CameraConversionWarning, SkippedCameraWarning, UtmGridFrame
 
 K = Intrinsics(5472, 3648, 3650.0, 2740.0, 1820.5)
 REFERENCE = (47.3712, 10.2, 420.0)

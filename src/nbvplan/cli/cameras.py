@@ -65,9 +65,9 @@ def convert(
 
     Example: nbvplan cameras convert flight1/ --out cameras.json
     """
+    from nbvplan.io.camera_conversion import SkippedCameraWarning
     from nbvplan.io.camera_sources import detect_camera_format, read_cameras
     from nbvplan.io.cameras import write_camera_file
-    from nbvplan.io.sfm_formats import SkippedCameraWarning
 
     geo_origin = parse_origin(origin)
     intrinsics = parse_camera_model(camera_model)

@@ -29,13 +29,13 @@ from pathlib import Path
 
 from nbvplan.camera import Intrinsics
 from nbvplan.errors import InputError
+from nbvplan.io.camera_conversion import UtmGridFrame, read_odm_georeference
 from nbvplan.io.cameras import CameraFile, GeoOrigin, read_camera_file
 from nbvplan.io.colmap import find_colmap_model, read_colmap
 from nbvplan.io.dji_photos import PHOTO_SUFFIXES, read_dji_photos
 from nbvplan.io.metashape import read_metashape
 from nbvplan.io.nerf import TRANSFORMS_NAME, read_nerf
 from nbvplan.io.opensfm import find_reconstruction, read_opensfm
-from nbvplan.io.sfm_formats import UtmGridFrame, read_odm_georeference
 
 CAMERA_FORMATS = ("dji", "colmap", "opensfm", "nerf", "metashape", "nbvplan")
 """What :func:`detect_camera_format` returns."""
@@ -108,7 +108,7 @@ def read_cameras(path: str | os.PathLike, *, intrinsics: Intrinsics | None = Non
         For our JSON file it is set when the file has none, and must match the file's origin
         otherwise.
     photo_frame : for photo folders: the frame to put them in instead of ENU about
-        ``origin`` (:class:`~nbvplan.io.sfm_formats.UtmGridFrame` of an OpenDroneMap mesh)
+        ``origin`` (:class:`~nbvplan.io.camera_conversion.UtmGridFrame` of an OpenDroneMap mesh)
 
     Raises
     ------

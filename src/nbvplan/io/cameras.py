@@ -38,7 +38,6 @@ import json
 import math
 import os
 import re
-import reprlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
@@ -49,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from nbvplan.camera import Camera, Intrinsics
+from nbvplan.checks import check_number, short_repr
 from nbvplan.errors import InputError
 from nbvplan.io.atomic import write_text_atomic
 
@@ -85,7 +85,7 @@ class GeoOrigin:
 
     def __post_init__(self) -> None:
         for name, limit in (("lat_deg", 90.0), ("lon_deg", 180.0), ("alt_m", math.inf)):
-            value = _finite_number(getattr(self, name), "", name)
+            value = check_number(name, getattr(self, name))
             if abs(value) > limit:
                 raise InputError("", name, f"must be within [-{limit:g}, {limit:g}], got {value!r}")
             object.__setattr__(self, name, value)
@@ -123,7 +123,7 @@ class CameraRecord:
                 raise InputError("", "step", f"must be >= 1, got {step}")
             object.__setattr__(self, "step", step)
         if self.fitness is not None:
-            object.__setattr__(self, "fitness", _finite_number(self.fitness, "", "fitness"))
+            object.__setattr__(self, "fitness", check_number("fitness", self.fitness))
         if self.role == "planned":
             for name in ("step", "fitness"):
                 if getattr(self, name) is None:
@@ -163,8 +163,8 @@ class CameraFile:
             if not isinstance(name, str) or not name:
                 raise InputError("", f"cameras[{index}].name", "must be a non-empty string")
             if name in seen:
-                raise InputError("", f"cameras[{index}].name",
-                                 f"duplicate name {_short(name)} (first at cameras[{seen[name]}])")
+                raise InputError("", f"cameras[{index}].name", f"duplicate name "
+                                 f"{short_repr(name)} (first at cameras[{seen[name]}])")
             seen[name] = index
         object.__setattr__(self, "cameras", records)
 
@@ -327,10 +327,10 @@ def _parse_intrinsics(value: object, source: str, where: str) -> Intrinsics:
         raise InputError(source, f"{where}.hfov_deg",
                          "give exactly one of hfov_deg and focal_px"
                          + (", not both" if has_hfov else ""))
-    centre = {key: _finite_number(value[key], source, f"{where}.{key}")
+    centre = {key: check_number(f"{where}.{key}", value[key], source=source)
               for key in ("cx_px", "cy_px") if key in value}
     if has_hfov:
-        hfov = _finite_number(value["hfov_deg"], source, f"{where}.hfov_deg")
+        hfov = check_number(f"{where}.hfov_deg", value["hfov_deg"], source=source)
 
         def build() -> Intrinsics:
             try:
@@ -340,7 +340,7 @@ def _parse_intrinsics(value: object, source: str, where: str) -> Intrinsics:
             # from_hfov takes no principal point: rebuild with the centre the file gives.
             return Intrinsics(width, height, fov.focal_px, **centre)
     else:
-        focal = _finite_number(value["focal_px"], source, f"{where}.focal_px")
+        focal = check_number(f"{where}.focal_px", value["focal_px"], source=source)
 
         def build() -> Intrinsics:
             return Intrinsics(width, height, focal, **centre)
@@ -357,7 +357,7 @@ def _parse_origin(value: object, source: str) -> GeoOrigin:
     for key in _ORIGIN_KEYS:
         if key not in value:
             raise InputError(source, f"origin.{key}", "missing")
-        numbers[key] = _finite_number(value[key], source, f"origin.{key}")
+        numbers[key] = check_number(f"origin.{key}", value[key], source=source)
     return _build(source, lambda: GeoOrigin(**numbers), "origin")
 
 
@@ -373,15 +373,15 @@ def _parse_camera(entry: object, source: str, where: str, default: Intrinsics) -
     position = entry["position_m"]
     if not isinstance(position, list) or len(position) != 3:
         raise InputError(source, f"{where}.position_m",
-                         f"must be a list of 3 numbers [x, y, z], got {_short(position)}")
-    xyz = tuple(_finite_number(c, source, f"{where}.position_m[{i}]")
+                         f"must be a list of 3 numbers [x, y, z], got {short_repr(position)}")
+    xyz = tuple(check_number(f"{where}.position_m[{i}]", c, source=source)
                 for i, c in enumerate(position))
-    pitch = _finite_number(entry["pitch_deg"], source, f"{where}.pitch_deg")
-    yaw = _finite_number(entry["yaw_deg"], source, f"{where}.yaw_deg")
+    pitch = check_number(f"{where}.pitch_deg", entry["pitch_deg"], source=source)
+    yaw = check_number(f"{where}.yaw_deg", entry["yaw_deg"], source=source)
     role = entry["role"]
     if not isinstance(role, str) or role not in ROLES:
         raise InputError(source, f"{where}.role",
-                         f"must be one of {', '.join(ROLES)}; got {_short(role)}")
+                         f"must be one of {', '.join(ROLES)}; got {short_repr(role)}")
     intrinsics = default
     if "intrinsics" in entry:
         intrinsics = _parse_intrinsics(entry["intrinsics"], source, f"{where}.intrinsics")
@@ -389,7 +389,7 @@ def _parse_camera(entry: object, source: str, where: str, default: Intrinsics) -
     if "step" in entry:
         step = _integer(entry["step"], source, f"{where}.step")
     if "fitness" in entry:
-        fitness = _finite_number(entry["fitness"], source, f"{where}.fitness")
+        fitness = check_number(f"{where}.fitness", entry["fitness"], source=source)
     if role == "planned":
         for key, value in (("step", step), ("fitness", fitness)):
             if value is None:
@@ -417,15 +417,15 @@ def _parse_csv(text: str, source: str, intrinsics: Intrinsics, role: str) -> Cam
                 if tuple(cells) != CSV_COLUMNS:
                     raise InputError(source, f"line {line}",
                                      f"the header must be {','.join(CSV_COLUMNS)}; "
-                                     f"got {_short(','.join(cells))}")
+                                     f"got {short_repr(','.join(cells))}")
                 header_seen = True
                 continue
             if len(cells) != len(CSV_COLUMNS):
                 raise InputError(source, f"line {line}",
                                  f"expected {len(CSV_COLUMNS)} columns, got {len(cells)}")
             if cells[0] in names:
-                raise InputError(source, f"line {line}.name", f"duplicate name {_short(cells[0])} "
-                                                              f"(first on line {names[cells[0]]})")
+                raise InputError(source, f"line {line}.name", f"duplicate name "
+                                 f"{short_repr(cells[0])} (first on line {names[cells[0]]})")
             records.append(_csv_record(cells, source, f"line {line}", intrinsics, role))
             names[cells[0]] = line
     except csv.Error as exc:
@@ -453,9 +453,9 @@ def _csv_number(cell: str, source: str, where: str) -> float:
     try:
         value = float(cell)
     except ValueError:
-        raise InputError(source, where, f"must be a number, got {_short(cell)}") from None
+        raise InputError(source, where, f"must be a number, got {short_repr(cell)}") from None
     if not math.isfinite(value):
-        raise InputError(source, where, f"must be finite, got {_short(cell)}")
+        raise InputError(source, where, f"must be finite, got {short_repr(cell)}")
     return value
 
 
@@ -527,31 +527,13 @@ def _build(source: str, make, where: str = ""):
         raise InputError(source, inner or where, exc.message) from None
 
 
-def _is_number(value: object) -> bool:
-    return (isinstance(value, int | float | np.integer | np.floating)
-            and not isinstance(value, bool | np.bool_))
-
-
-def _finite_number(value: object, source: str, where: str) -> float:
-    """``value`` as a finite float; booleans and strings are not numbers."""
-    if not _is_number(value):
-        raise InputError(source, where, f"must be a number, got {_short(value)}")
-    try:
-        number = float(value)
-    except OverflowError:
-        raise InputError(source, where, "is too large") from None
-    if not math.isfinite(number):
-        raise InputError(source, where, f"must be finite, got {number!r}")
-    return number
-
-
 def _integer(value: object, source: str, where: str) -> int:
     """``value`` as an int; an integral float (``640.0``) counts, as in JSON Schema."""
     if isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_):
         return int(value)
     if isinstance(value, float | np.floating) and math.isfinite(value) and value == int(value):
         return int(value)
-    raise InputError(source, where, f"must be an integer, got {_short(value)}")
+    raise InputError(source, where, f"must be an integer, got {short_repr(value)}")
 
 
 def _plain_json(value: object, where: str, depth: int = 0) -> object:
@@ -568,7 +550,7 @@ def _plain_json(value: object, where: str, depth: int = 0) -> object:
     if isinstance(value, int | np.integer):
         return int(value)
     if isinstance(value, float | np.floating):
-        return _finite_number(value, "", where)
+        return check_number(where, value)
     if isinstance(value, list | tuple):
         return tuple(_plain_json(item, f"{where}[{i}]", depth + 1) for i, item in enumerate(value))
     if isinstance(value, Mapping):
@@ -595,24 +577,13 @@ def _json_type(value: object) -> str:
     return names.get(type(value), type(value).__name__)
 
 
-_REPR = reprlib.Repr()
-_REPR.maxlevel, _REPR.maxstring, _REPR.maxother, _REPR.maxlist, _REPR.maxdict = 2, 40, 40, 4, 4
-
-
-def _short(value: object, limit: int = 40) -> str:
-    """A short one-line repr; depth-limited, so a deeply nested value cannot overflow the stack."""
-    try:
-        text = _REPR.repr(value)
-    except (ValueError, RecursionError):  # e.g. an int beyond Python's str digit limit
-        text = f"<{type(value).__name__}>"
-    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 def _key(key: str) -> str:
     """A JSON key as it may appear in a field path: plain keys as they are, others quoted."""
-    return key if re.fullmatch(r"[A-Za-z0-9_$-]{1,40}", key) else _short(key)
+    return key if re.fullmatch(r"[A-Za-z0-9_$-]{1,40}", key) else short_repr(key)
 
 
 def _one_line(exc: BaseException) -> str:
     lines = str(exc).splitlines()
-    return _short(lines[0] if lines else type(exc).__name__, 120).strip("'\"")
+    return short_repr(lines[0] if lines else type(exc).__name__, 120).strip("'\"")

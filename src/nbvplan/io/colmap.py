@@ -31,17 +31,17 @@ import numpy as np
 
 from nbvplan.camera import Intrinsics
 from nbvplan.errors import InputError
-from nbvplan.io.cameras import CameraFile, GeoOrigin
-from nbvplan.io.sfm_formats import (
+from nbvplan.io.camera_conversion import (
     DISTORTION_IGNORED,
     ConversionNotes,
     camera_file_from,
-    camera_from_rotation,
     located,
     pinhole_focal_px,
+    roll_free_camera,
     rotation_from_quaternion,
     warn_skipped,
 )
+from nbvplan.io.cameras import CameraFile, GeoOrigin
 
 CAMERA_MODELS: dict[int, tuple[str, int]] = {
     0: ("SIMPLE_PINHOLE", 3), 1: ("PINHOLE", 4), 2: ("SIMPLE_RADIAL", 4), 3: ("RADIAL", 5),
@@ -135,7 +135,7 @@ def read_colmap(path: str | os.PathLike, *, role: str = "initial",
         try:
             rotation = rotation_from_quaternion(image.quaternion_wxyz)
             center = -rotation.T @ np.asarray(image.translation)
-            cameras.append(camera_from_rotation(rotation, center, model, image.name, source))
+            cameras.append(roll_free_camera(rotation, center, model, image.name, source))
         except InputError as error:
             warn_skipped(located(error, source, f"image {image_id}"))
     for camera_id, count in unusable.items():

@@ -11,7 +11,7 @@ Per photo:
 - orientation: ``drone-dji:GimbalPitchDegree``, ``GimbalYawDegree`` and ``GimbalRollDegree``,
   the camera's own angles (never the ``Flight*`` angles of the aircraft). DJI's gimbal pitch
   and yaw are ours (0 = horizon, -90 = nadir; degrees clockwise from north); a roll beyond
-  :data:`~nbvplan.io.sfm_formats.ROLL_WARNING_DEG` is dropped with a warning.
+  :data:`~nbvplan.io.camera_conversion.ROLL_WARNING_DEG` is dropped with a warning.
 - intrinsics, the first that the photo has: ``drone-dji:CalibratedFocalLength`` (pixels) with
   ``CalibratedOpticalCenterX``/``Y``; EXIF ``FocalLength`` (mm) times ``FocalPlaneXResolution``
   (pixels per ``FocalPlaneResolutionUnit``); EXIF ``FocalLengthIn35mmFilm``, scaled by the
@@ -46,8 +46,7 @@ from PIL import ExifTags, Image
 
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.errors import InputError
-from nbvplan.io.cameras import CameraFile, GeoOrigin
-from nbvplan.io.sfm_formats import (
+from nbvplan.io.camera_conversion import (
     ROLL_WARNING_DEG,
     EnuFrame,
     UtmGridFrame,
@@ -56,6 +55,7 @@ from nbvplan.io.sfm_formats import (
     warn_converted,
     warn_skipped,
 )
+from nbvplan.io.cameras import CameraFile, GeoOrigin
 
 PHOTO_SUFFIXES = (".jpg", ".jpeg")
 """Photo files read from a folder (any letter case)."""

@@ -35,18 +35,18 @@ import pymap3d
 
 from nbvplan.camera import Intrinsics
 from nbvplan.errors import InputError
-from nbvplan.io.cameras import CameraFile, GeoOrigin
-from nbvplan.io.sfm_formats import (
+from nbvplan.io.camera_conversion import (
     DISTORTION_IGNORED,
     ConversionNotes,
     EnuFrame,
     camera_file_from,
-    cameras_from_rotations,
     located,
     nearest_rotation,
     pinhole_focal_px,
+    roll_free_cameras,
     warn_skipped,
 )
+from nbvplan.io.cameras import CameraFile, GeoOrigin
 
 LOCAL_REFERENCES = ("LOCAL_CS", "ENGCRS", "LOCAL")
 """Starts of a chunk ``<reference>`` that mean a local, not Earth-centred, world."""
@@ -113,18 +113,21 @@ def read_metashape(path: str | os.PathLike, *, role: str = "initial",
     if not names:
         raise InputError(source, "chunk.cameras", "no usable camera (see the warnings)")
 
-    centers_w, rotations_w = np.array(centers), np.array(rotations)
+    # In the chunk's frame: Earth-centred (ECEF) metres when the chunk is georeferenced.
+    centers_chunk, rotations_chunk = np.array(centers), np.array(rotations)
+    centers_w, rotations_w = centers_chunk, rotations_chunk
     file_origin = origin
     if _is_georeferenced(chunk):
-        radii = np.linalg.norm(centers_w, axis=1)
+        radii = np.linalg.norm(centers_chunk, axis=1)
         if not ((radii > EARTH_RADIUS_RANGE_M[0]) & (radii < EARTH_RADIUS_RANGE_M[1])).all():
             raise InputError(source, "chunk.reference", "georeferenced, but the camera centres "
                              "are not near the Earth's surface (Earth-centred metres expected)")
         if file_origin is None:
-            lat, lon, alt = pymap3d.ecef2geodetic(*centers_w[0])
+            lat, lon, alt = pymap3d.ecef2geodetic(*centers_chunk[0])
             file_origin = GeoOrigin(float(lat), float(lon), float(alt))
-        centers_w, rotations_w = EnuFrame(file_origin).from_ecef(centers_w, rotations_w)
-    cameras = cameras_from_rotations(names, centers_w, rotations_w, intrinsics, source)
+        centers_w, rotations_w = EnuFrame(file_origin).from_ecef(centers_chunk,
+                                                                 rotations_chunk)
+    cameras = roll_free_cameras(names, centers_w, rotations_w, intrinsics, source)
     notes.report()
     return camera_file_from(cameras, role, file_origin, source)
 

@@ -27,20 +27,20 @@ from PIL import Image, UnidentifiedImageError
 
 from nbvplan.camera import Intrinsics
 from nbvplan.errors import InputError
-from nbvplan.io.cameras import CameraFile, GeoOrigin
-from nbvplan.io.sfm_formats import (
+from nbvplan.io.camera_conversion import (
     DISTORTION_IGNORED,
     ConversionNotes,
     camera_file_from,
-    camera_from_rotation,
     finite_number,
     located,
     nearest_rotation,
     pinhole_focal_px,
     positive_integer,
     read_json_document,
+    roll_free_camera,
     warn_skipped,
 )
+from nbvplan.io.cameras import CameraFile, GeoOrigin
 
 TRANSFORMS_NAME = "transforms.json"
 """The file looked for in a folder."""
@@ -109,7 +109,7 @@ def read_nerf(path: str | os.PathLike, *, intrinsics: Intrinsics | None = None,
         # The one axis change: OpenGL's camera (y up, z backward) -> OpenCV's (y down, z forward).
         rotation_world_from_cam = rotation_world_from_gl @ _OPENCV_FROM_OPENGL_AXES
         try:
-            cameras.append(camera_from_rotation(rotation_world_from_cam.T, matrix[:3, 3], k,
+            cameras.append(roll_free_camera(rotation_world_from_cam.T, matrix[:3, 3], k,
                                                 name, source))
         except InputError as error:
             warn_skipped(error)

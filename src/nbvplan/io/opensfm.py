@@ -13,7 +13,7 @@ Which frame the cameras are written in:
 2. else, with ``reference_lla`` inside an OpenDroneMap project (``<project>/opensfm/...``) with
    ``<project>/odm_georeferencing/coords.txt``: the frame of ODM's georeferenced meshes
    (``odm_texturing/odm_textured_model_geo.obj``, ``odm_meshing``), i.e. UTM minus the offset
-   in coords.txt (:class:`~nbvplan.io.sfm_formats.UtmGridFrame`), so that mesh and cameras
+   in coords.txt (:class:`~nbvplan.io.camera_conversion.UtmGridFrame`), so that mesh and cameras
    share one frame with no change to the mesh. Each camera is converted point by point
    (position, and heading turned by the meridian convergence at that point). The camera file's
    origin is then the latitude and longitude of the grid's (0, 0) at height 0; note that the
@@ -44,14 +44,12 @@ import numpy as np
 
 from nbvplan.camera import Intrinsics
 from nbvplan.errors import InputError
-from nbvplan.io.cameras import CameraFile, GeoOrigin
-from nbvplan.io.sfm_formats import (
+from nbvplan.io.camera_conversion import (
     DISTORTION_IGNORED,
     ConversionNotes,
     EnuFrame,
     UtmGridFrame,
     camera_file_from,
-    cameras_from_rotations,
     ecef_from_enu,
     finite_number,
     located,
@@ -59,10 +57,12 @@ from nbvplan.io.sfm_formats import (
     positive_integer,
     read_json_document,
     read_odm_georeference,
+    roll_free_cameras,
     rotation_from_axis_angle,
     short_repr,
     warn_skipped,
 )
+from nbvplan.io.cameras import CameraFile, GeoOrigin
 
 RECONSTRUCTION_NAMES = ("reconstruction.topocentric.json", "reconstruction.json")
 """File names looked for in an ``opensfm`` folder, in this order."""
@@ -158,7 +158,7 @@ def read_opensfm(path: str | os.PathLike, *, role: str = "initial",
     if frame is not None:
         centers_w, rotations = frame.from_ecef(*ecef_from_enu(centers_w, rotations, reference))
         file_origin = frame.geo_origin
-    cameras = cameras_from_rotations(names, centers_w, rotations, intrinsics, source)
+    cameras = roll_free_cameras(names, centers_w, rotations, intrinsics, source)
     notes.report()
     return camera_file_from(cameras, role, file_origin, source)
 

@@ -9,10 +9,10 @@ small hand-written WebGL viewer) is inlined, and so is every byte of data: the m
 little-endian Float32 positions, Uint8 RGB colours and Uint32 triangle indices, the figures and
 camera renders as base64 PNG.
 
-Frames and units (see DESIGN.md): positions are metres in the mesh's frame, local ENU (x east,
-y north, z up). The page stores them as float32 relative to the centre of the mesh's bounding
-box (``centre_m`` in the data) so that UTM-sized coordinates keep millimetres; every number a
-reader sees (tables, the info panel) is formatted here from the float64 input.
+Frames and units (docs/architecture.md): positions are metres in the mesh's frame, local ENU
+(x east, y north, z up). The page stores them as float32 relative to the centre of the mesh's
+bounding box (``centre_m`` in the data) so that UTM-sized coordinates keep millimetres; every
+number a reader sees (tables, the info panel) is formatted here from the float64 input.
 
 Large meshes are decimated for the browser by vertex clustering (:func:`decimate_for_browser`):
 vertices are merged per cell of a uniform grid whose cell size is the smallest that brings the

@@ -6,10 +6,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from nbvplan.camera import Intrinsics
+from nbvplan.io.camera_conversion import UtmGridFrame
 from nbvplan.io.camera_sources import mesh_georeference, read_cameras
 from nbvplan.io.cameras import CameraFile, CameraRecord, GeoOrigin
 from nbvplan.io.mesh import load_scene
-from nbvplan.io.sfm_formats import UtmGridFrame
 from nbvplan.scene import Scene
 
 

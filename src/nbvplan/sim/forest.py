@@ -8,8 +8,8 @@ people lying or sitting on the ground) are a few boxes each, placed under the cr
 top-down photos miss them; the open space between the ground and the crown bases is where
 oblique views find them.
 
-World frame as everywhere (DESIGN.md): local ENU in metres, x east, y north, z up; the area of
-interest is ``[0, width] x [0, depth]`` with its lower-left corner at the origin.
+World frame as everywhere (docs/architecture.md): local ENU in metres, x east, y north, z up;
+the area of interest is ``[0, width] x [0, depth]`` with its lower-left corner at the origin.
 
 Calibration of the defaults. Detection as in :func:`nbvplan.sim.render.detect_targets` at
 640 x 480, the 36 nadir views of :func:`initial_nadir_cameras` 30 m up, seeds 0-9, 100 targets;
@@ -36,6 +36,7 @@ from enum import StrEnum
 import numpy as np
 
 from nbvplan.camera import Camera, Intrinsics
+from nbvplan.checks import check_integer, check_interval, check_number, check_numbers
 from nbvplan.errors import InputError
 from nbvplan.scene import FaceLabel, Scene
 
@@ -823,58 +824,33 @@ def _scene_exact(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray) ->
     return scene
 
 
+# The config's checks set each checked field to its plain float (or int, tuple) value.
+
+
 def _check_number(config, name: str, low: float, high: float, low_open: bool = False) -> None:
-    value = getattr(config, name)
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise InputError("", name, f"must be a number, got {value!r}")
-    value = float(value)
-    ok = math.isfinite(value) and (value > low if low_open else value >= low) and value <= high
-    if not ok:
-        bracket = "(" if low_open else "["
-        raise InputError("", name, f"must be in {bracket}{low:g}, {high:g}], got {value:g}")
-    object.__setattr__(config, name, value)
+    object.__setattr__(config, name, check_number(name, getattr(config, name), low, high,
+                                                  low_open=low_open))
 
 
 def _check_integer(config, name: str, low: int, high: int) -> None:
-    value = getattr(config, name)
-    if (isinstance(value, bool) or not isinstance(value, int | np.integer)
-            or not low <= value <= high):
-        raise InputError("", name, f"must be an integer in [{low}, {high}], got {value!r}")
-    object.__setattr__(config, name, int(value))
-
-
-def _as_floats(config, name: str, count: int) -> tuple[float, ...]:
-    value = getattr(config, name)
-    try:
-        values = tuple(float(v) for v in value)
-    except (TypeError, ValueError):
-        raise InputError("", name, f"must be {count} numbers, got {value!r}") from None
-    if len(values) != count or not all(math.isfinite(v) for v in values):
-        raise InputError("", name, f"must be {count} finite numbers, got {value!r}")
-    return values
+    object.__setattr__(config, name, check_integer(name, getattr(config, name), low, high))
 
 
 def _check_pair(config, name: str, count: int, low: float, high: float,
                 low_open: bool = False) -> None:
-    values = _as_floats(config, name, count)
-    for v in values:
-        if not ((v > low if low_open else v >= low) and v <= high):
-            bracket = "(" if low_open else "["
-            raise InputError("", name, f"each must be in {bracket}{low:g}, {high:g}], got {values}")
-    object.__setattr__(config, name, values)
+    object.__setattr__(config, name, check_numbers(name, getattr(config, name), count, low,
+                                                   high, low_open=low_open))
 
 
 def _check_range(config, name: str, low: float, high: float, low_open: bool = True) -> None:
     """A (low, high) sampling range inside the allowed interval, with low <= high."""
-    _check_pair(config, name, 2, low, high, low_open)
-    lo, hi = getattr(config, name)
-    if lo > hi:
-        raise InputError("", name, f"low end {lo:g} is above the high end {hi:g}")
+    object.__setattr__(config, name, check_interval(name, getattr(config, name), low, high,
+                                                    low_open=low_open))
 
 
 def _check_weights(config, name: str, count: int) -> None:
-    values = _as_floats(config, name, count)
-    if any(v < 0 for v in values) or sum(values) <= 0:
+    values = check_numbers(name, getattr(config, name), count, 0.0)
+    if sum(values) <= 0:
         raise InputError("", name, f"must be {count} weights >= 0, not all 0, got {values}")
     object.__setattr__(config, name, values)
 

@@ -18,26 +18,26 @@ from camera_formats import (
 
 from nbvplan.camera import Camera, Intrinsics, rotation_cam_from_world
 from nbvplan.errors import InputError
-from nbvplan.io.cameras import GeoOrigin
-from nbvplan.io.colmap import read_colmap
-from nbvplan.io.metashape import read_metashape
-from nbvplan.io.nerf import read_nerf
-from nbvplan.io.opensfm import read_opensfm
-from nbvplan.io.sfm_formats import (
+from nbvplan.io.camera_conversion import (
     CameraConversionWarning,
     EnuFrame,
     SkippedCameraWarning,
     UtmGridFrame,
     camera_file_from,
-    camera_from_rotation,
     ecef_from_enu,
     geodetic_from_utm,
     nearest_rotation,
     read_odm_georeference,
+    roll_free_camera,
     rotation_from_axis_angle,
     rotation_from_quaternion,
     utm_from_geodetic,
 )
+from nbvplan.io.cameras import GeoOrigin
+from nbvplan.io.colmap import read_colmap
+from nbvplan.io.metashape import read_metashape
+from nbvplan.io.nerf import read_nerf
+from nbvplan.io.opensfm import read_opensfm
 
 K = Intrinsics(640, 480, 500.0, 321.5, 238.25)
 
@@ -124,7 +124,7 @@ def test_a_roll_below_one_degree_is_dropped_silently():
     rolled = pose_of(CAMERAS[4], roll_deg=0.9)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        camera = camera_from_rotation(rolled.rotation_cam_from_world, rolled.center_w, K, "c",
+        camera = roll_free_camera(rolled.rotation_cam_from_world, rolled.center_w, K, "c",
                                       "f")
     assert camera.forward_w == pytest.approx(CAMERAS[4].forward_w, abs=0.01)
 

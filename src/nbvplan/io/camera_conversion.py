@@ -1,11 +1,11 @@
 """What every camera reader shares: rotations, our pose, pinhole focal, the camera file, geodesy.
 
 Each reader (DJI photos, OpenSfM/ODM, COLMAP, Metashape, NeRF) converts its source's convention
-to ours (DESIGN.md: world ENU metres, camera frame OpenCV, pose = position + pitch + yaw with
-roll 0) with these pieces and nowhere else:
+to ours (docs/architecture.md: world ENU metres, camera frame OpenCV, pose = position + pitch +
+yaw with roll 0) with these pieces and nowhere else:
 
 - rotations: one quaternion and one axis-angle conversion, one projection onto the nearest
-  rotation, and :func:`camera_from_rotation`, the one place where a camera-from-world rotation
+  rotation, and :func:`roll_free_camera`, the one place where a camera-from-world rotation
   becomes our pose (the nearest roll-free one; a warning when it is more than
   :data:`ROLL_WARNING_DEG` away);
 - :func:`camera_file_from`: the cameras of one source as a :class:`CameraFile`;
@@ -33,7 +33,6 @@ import json
 import math
 import os
 import re
-import reprlib
 import warnings
 from collections import Counter
 from collections.abc import Mapping, Sequence
@@ -45,6 +44,7 @@ import numpy as np
 import pymap3d
 
 from nbvplan.camera import Camera, Intrinsics, nearest_roll_free_pose
+from nbvplan.checks import check_number, short_repr
 from nbvplan.errors import InputError
 from nbvplan.io.cameras import ROLES, CameraFile, CameraRecord, GeoOrigin
 
@@ -87,14 +87,7 @@ def warn_converted(source: str, where: str, message: str) -> None:
 
 def finite_number(value: object, field: str) -> float:
     """A JSON number as a finite float (booleans are not numbers); InputError otherwise."""
-    if isinstance(value, int | float) and not isinstance(value, bool):
-        try:
-            number = float(value)
-        except OverflowError:  # an integer beyond float range
-            number = math.inf
-        if math.isfinite(number):
-            return number
-    raise InputError("", field, f"must be a finite number, got {short_repr(value)}")
+    return check_number(field, value)
 
 
 def positive_integer(value: object, field: str) -> int:
@@ -103,13 +96,6 @@ def positive_integer(value: object, field: str) -> int:
     if number != int(number) or number <= 0:
         raise InputError("", field, f"must be a whole number > 0, got {short_repr(value)}")
     return int(number)
-
-
-def short_repr(value: object) -> str:
-    """A short one-line repr of any input value, for error messages."""
-    # reprlib bounds depth and length, so no input value can make this slow or recurse deeply.
-    text = reprlib.repr(value)
-    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def located(error: InputError, source: str, where: str) -> InputError:
@@ -183,7 +169,7 @@ def read_json_document(path: str | os.PathLike) -> object:
         raise InputError(source, "json", f"invalid JSON ({str(exc)[:80]})") from None
 
 
-def cameras_from_rotations(names, centers_w, rotations_world_from_cam, intrinsics,
+def roll_free_cameras(names, centers_w, rotations_world_from_cam, intrinsics,
                            source: str) -> list[Camera]:
     """Our cameras from world-from-camera rotations (OpenCV camera axes) and centres; a
     camera that cannot be converted is left out with a warning.
@@ -197,13 +183,13 @@ def cameras_from_rotations(names, centers_w, rotations_world_from_cam, intrinsic
     for name, center, rotation, k in zip(names, centers_w, rotations_world_from_cam,
                                          intrinsics, strict=True):
         try:
-            cameras.append(camera_from_rotation(rotation.T, center, k, name, source))
+            cameras.append(roll_free_camera(rotation.T, center, k, name, source))
         except InputError as error:
             warn_skipped(error)
     return cameras
 
 
-def camera_from_rotation(rotation_cam_from_world, center_w, intrinsics: Intrinsics, name: str,
+def roll_free_camera(rotation_cam_from_world, center_w, intrinsics: Intrinsics, name: str,
                          source: str) -> Camera:
     """Our camera from a camera-from-world rotation (OpenCV camera axes) and a centre.
 
