@@ -72,6 +72,15 @@ def check_integer(field: str, value: object, low: int, high: int | None = None, 
     return int(value)
 
 
+def check_choice(field: str, value: object, choices: tuple[str, ...], *,
+                 source: str = "") -> str:
+    """``value`` is one of ``choices`` (strings)."""
+    if value not in choices:
+        raise InputError(source, field, f"must be one of {', '.join(choices)}, "
+                         f"got {short_repr(value)}")
+    return str(value)
+
+
 def check_numbers(field: str, value: object, count: int, low: float = -math.inf,
                   high: float = math.inf, *, low_open: bool = False,
                   source: str = "") -> tuple[float, ...]:

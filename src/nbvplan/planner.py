@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nbvplan.camera import Camera, Intrinsics, rotation_cam_from_world
-from nbvplan.checks import check_integer, check_number
+from nbvplan.checks import check_choice, check_integer, check_number
 from nbvplan.errors import InputError
 from nbvplan.fitness import FITNESS_KINDS, CoverageState, GeometryPrior, VisibilityWeights
 from nbvplan.optimize import EvolutionConfig, GenerationStats, SearchBounds, evolve
@@ -79,9 +79,7 @@ class PlannerConfig:
     re-scores its finalists on every vertex. 0 = every vertex."""
 
     def __post_init__(self) -> None:
-        if self.fitness not in FITNESS_KINDS:
-            raise InputError("", "fitness",
-                             f"must be one of {', '.join(FITNESS_KINDS)}, got {self.fitness!r}")
+        check_choice("fitness", self.fitness, FITNESS_KINDS)
         check_number("segment_epsilon", self.segment_epsilon, 0.0, 0.1, low_open=True,
                      high_open=True)
         for name, low, high in (("finalists", 1, 10_000), ("sky_grid", 2, 256),
@@ -170,8 +168,7 @@ def roi_vertex_ids(scene: Scene, roi: str = "all") -> np.ndarray:
     """
     if roi == "all":
         return np.arange(scene.n_vertices)
-    if roi != "ground":
-        raise InputError("", "roi", f"must be one of {', '.join(ROI_KINDS)}, got {roi!r}")
+    check_choice("roi", roi, ROI_KINDS)
     labels = scene.vertex_labels()
     if labels is not None and np.any(labels == FaceLabel.GROUND):
         return np.flatnonzero(labels == FaceLabel.GROUND)

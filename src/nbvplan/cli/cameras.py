@@ -15,6 +15,7 @@ from rich.markup import escape
 
 from nbvplan.cli.app import app
 from nbvplan.cli.common import (
+    CameraModelOption,
     handles_input_errors,
     out_console,
     parse_camera_model,
@@ -39,9 +40,6 @@ SourceOriginOption = Annotated[str | None, typer.Option(
     "--origin", help="LAT,LON,ALT (degrees, degrees, metres) of the local frame's origin. "
     "Default: the source's own geo-reference (ODM: its mesh frame; OpenSfM: reference_lla), "
     "else the first photo.")]
-PhotoCameraModelOption = Annotated[str | None, typer.Option(
-    "--camera-model", help="WIDTH_PX,HEIGHT_PX,HFOV_DEG of the camera, for photos without "
-    "a focal length, NeRF frames without intrinsics, and pose CSVs (which have none).")]
 RoleOption = Annotated[Role, typer.Option(
     "--role", help="initial = photos already taken (seen by the planner); candidate = poses "
     "for select/brute force.")]
@@ -59,7 +57,7 @@ def convert(
     out: CameraFileOption,
     origin: SourceOriginOption = None,
     role: RoleOption = Role.initial,
-    camera_model: PhotoCameraModelOption = None,
+    camera_model: CameraModelOption = None,
 ) -> None:
     """Convert cameras from photos or a photogrammetry project into our camera file.
 

@@ -229,7 +229,8 @@ ResumeOption = Annotated[bool, typer.Option(
     "--resume", help="Go on with an interrupted run of the same command, inputs and "
     "options in the same --out (its checkpoint.json), instead of starting over.")]
 CameraModelOption = Annotated[str | None, typer.Option(
-    "--camera-model", help="WIDTH_PX,HEIGHT_PX,HFOV_DEG of the camera, needed when "
-    "--cameras is a pose CSV (name,x,y,z,pitch_deg,yaw_deg).")]
+    "--camera-model", help="WIDTH_PX,HEIGHT_PX,HFOV_DEG of the camera, for pose CSVs "
+    "(name,x,y,z,pitch_deg,yaw_deg; they have none), photos without a focal length and NeRF "
+    "frames without intrinsics.")]
 ThreadsOption = Annotated[int | None, typer.Option("--threads", help="Threads (default: all "
                                                                       "cores).")]

@@ -12,8 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nbvplan.checks import check_integer, check_number
-from nbvplan.errors import InputError
+from nbvplan.checks import check_choice, check_integer, check_number
 from nbvplan.fitness import FITNESS_KINDS
 from nbvplan.io.atomic import ensure_writable_dir
 from nbvplan.io.cameras import CameraFile, CameraRecord, write_camera_file
@@ -68,12 +67,8 @@ class PlanOptions:
     def __post_init__(self) -> None:
         check_integer("views", self.views, 1)
         check_integer("seed", self.seed, 0)
-        if self.fitness not in FITNESS_KINDS:
-            raise InputError("", "fitness", f"must be one of {', '.join(FITNESS_KINDS)}, "
-                             f"got {self.fitness!r}")
-        if self.roi not in ROI_KINDS:
-            raise InputError("", "roi", f"must be one of {', '.join(ROI_KINDS)}, "
-                             f"got {self.roi!r}")
+        check_choice("fitness", self.fitness, FITNESS_KINDS)
+        check_choice("roi", self.roi, ROI_KINDS)
         check_number("margin_m", self.margin_m, 0.0, MAX_MARGIN_M)
         if self.n_threads is not None:
             check_integer("n_threads", self.n_threads, 1)

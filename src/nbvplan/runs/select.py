@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nbvplan.checks import check_integer
+from nbvplan.checks import check_choice, check_integer
 from nbvplan.coverage import coverage_colors, view_counts
 from nbvplan.errors import InputError
 from nbvplan.fitness import FITNESS_KINDS
@@ -44,12 +44,8 @@ class SelectOptions:
 
     def __post_init__(self) -> None:
         check_integer("views", self.views, 1)
-        if self.fitness not in FITNESS_KINDS:
-            raise InputError("", "fitness", f"must be one of {', '.join(FITNESS_KINDS)}, "
-                             f"got {self.fitness!r}")
-        if self.roi not in ROI_KINDS:
-            raise InputError("", "roi", f"must be one of {', '.join(ROI_KINDS)}, "
-                             f"got {self.roi!r}")
+        check_choice("fitness", self.fitness, FITNESS_KINDS)
+        check_choice("roi", self.roi, ROI_KINDS)
         if self.n_threads is not None:
             check_integer("n_threads", self.n_threads, 1)
 
