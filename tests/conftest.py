@@ -33,6 +33,18 @@ def box(lower, upper):
     return vertices, faces
 
 
+def roof_on_posts(ground_z: float = 0.0, half_m: float = 3.0, roof_z: float = 3.0) -> Scene:
+    """A closed square roof slab (``2 half_m`` across, 0.1 m thick, top at ``roof_z`` above the
+    ground) on four thin posts over a flat 24 m x 24 m ground at ``ground_z``, centred on the
+    origin: the analytic case of a closed crown."""
+    h, top = half_m, ground_z + roof_z
+    parts = [grid_plane(-12, -12, 12, 12, 1.0, z=ground_z), box((-h, -h, top - 0.1), (h, h, top))]
+    for x in (-h + 0.1, h - 0.3):
+        for y in (-h + 0.1, h - 0.3):
+            parts.append(box((x, y, ground_z), (x + 0.2, y + 0.2, top - 0.1)))
+    return Scene.from_arrays(*combine(*parts)[:2])
+
+
 def combine(*parts):
     """Concatenate (vertices, faces[, label]) meshes into one (vertices, faces, labels)."""
     vertices, faces, labels, offset = [], [], [], 0
