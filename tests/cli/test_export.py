@@ -25,8 +25,14 @@ PLANNED = [(3, (15.0, 15.0, 12.0), -45.0, 225.0, 5.0, 40),
            (4, (10.0, -6.0, 11.0), -50.0, 0.0, 8.0, 20)]
 
 
-def plan_file(path, origin=ORIGIN, planned=PLANNED):
-    records = [CameraRecord(Camera((5.0, 5.0, 15.0), -90.0, 0.0, K, name="init_0"), "initial")]
+# The first initial camera knows its height above take-off (as a DJI photo does): home is
+# the ground below it, z = 0.
+INITIAL = ((5.0, 5.0, 15.0), {"relative_altitude_m": 15.0})
+
+
+def plan_file(path, origin=ORIGIN, planned=PLANNED, initial=INITIAL):
+    records = [CameraRecord(Camera(initial[0], -90.0, 0.0, K, name="init_0"), "initial",
+                            extra=initial[1])] if initial else []
     for step, position, pitch, yaw, fitness, newly_seen in planned:
         records.append(CameraRecord(Camera(position, pitch, yaw, K, name=f"nbv_{step:02d}"),
                                     "planned", step=step, fitness=fitness,
@@ -57,6 +63,11 @@ def test_qgc_export_flies_every_planned_view_once(plan, tmp_path):
     result = run(plan, "--format", "qgc", "--out", out)
     assert result.exit_code == 0, result.output
     assert "route: 4 views" in result.output and "saved" in result.output
+    assert "home: (5.00, 5.00, 0.00) m, below the first initial camera" in result.output
+    assert "MNT_MODE_IN" in result.output
+    lat, lon, _ = pymap3d.enu2geodetic(5.0, 5.0, 0.0, ORIGIN.lat_deg, ORIGIN.lon_deg,
+                                       ORIGIN.alt_m)
+    assert f"launch at home ({lat:.7f}, {lon:.7f})" in result.output
     items = json.loads(out.read_text())["mission"]["items"]
     assert sum(i["command"] == 2000 for i in items) == 4
     views = [(items[k - 1], item["params"]) for k, item in enumerate(items)
@@ -94,7 +105,8 @@ def test_every_format_is_written(plan, tmp_path, fmt, suffix):
         ElementTree.fromstring(waylines)
     elif fmt == "litchi":
         rows = list(csv.DictReader(io.StringIO(data.decode())))
-        assert sum(r["actiontype1"] == "1" for r in rows) == 4
+        assert sum(r["actiontype2"] == "1" for r in rows) == 4  # after the stay
+        assert "Heading Mode set to Custom" in result.output
     elif fmt == "kml":
         ElementTree.fromstring(data)
     else:
@@ -185,3 +197,94 @@ def test_plan_without_planned_views_is_refused(tmp_path):
     plan = plan_file(tmp_path / "none.json", planned=[])
     one_line_error(run(plan, "--format", "qgc", "--out", tmp_path / "m.plan"),
                    "none.json", "planned")
+
+
+def test_without_a_take_off_point_the_export_is_refused(tmp_path):
+    # Neither --home, nor --mesh, nor a camera that knows its height above take-off: the
+    # frame's z = 0 need not be the ground, so nothing is guessed.
+    plan = plan_file(tmp_path / "p.json", initial=((5.0, 5.0, 15.0), {}))
+    one_line_error(run(plan, "--format", "litchi", "--out", tmp_path / "m.csv"), "--home",
+                   "missing")
+    assert not (tmp_path / "m.csv").exists()
+    one_line_error(run(plan, "--format", "qgc", "--out", tmp_path / "m.plan", "--home", "1,2"),
+                   "--home", "--mesh")
+
+
+def test_dji_frame_flies_heights_above_the_photos_take_off_point(tmp_path):
+    # Cameras from DJI photos: z = 0 is the first photo, 60 m above its take-off point; the
+    # planned views are below it. Heights count from the take-off point, never negative.
+    planned = [(1, (10.0, 0.0, -58.0), -60.0, 0.0, 1.0, 5), (2, (0.0, 10.0, -50.0), -45.0, 90.0,
+                                                             1.0, 6)]
+    plan = plan_file(tmp_path / "dji.json", planned=planned,
+                     initial=((0.0, 0.0, 0.0), {"relative_altitude_m": 60.0}))
+    out = tmp_path / "m.csv"
+    result = run(plan, "--format", "litchi", "--out", out)
+    assert result.exit_code == 0, result.output
+    assert "home: (0.00, 0.00, -60.00) m" in result.output
+    rows = list(csv.DictReader(io.StringIO(out.read_text())))
+    heights = sorted(float(r["altitude(m)"]) for r in rows)
+    assert heights == pytest.approx([2.0, 10.0, 20.0, 20.0], abs=1e-3)
+    # The same plan with the frame's origin as home: the views would be below take-off.
+    one_line_error(run(plan, "--format", "litchi", "--out", tmp_path / "bad.csv", "--home",
+                       "0,0,0"), "--home", "58.00 m below the take-off point")
+    assert not (tmp_path / "bad.csv").exists()
+
+
+@pytest.fixture
+def mesh_file(tmp_path):
+    scene = toy_forest()
+    path = tmp_path / "toy.ply"
+    write_ply(path, scene.vertices_m, scene.faces, face_labels=scene.face_labels)
+    return path
+
+
+CLEAR_OF_TREES = [(1, (10.0, 10.0, 15.0), -90.0, 0.0, 1.0, 5),
+                  (2, (10.0, 2.0, 14.0), -45.0, 90.0, 1.0, 5)]
+
+
+def test_with_a_mesh_home_is_the_ground_below_the_first_initial_camera(tmp_path, mesh_file):
+    plan = plan_file(tmp_path / "p.json", planned=CLEAR_OF_TREES,
+                     initial=((10.0, 10.0, 30.0), {}))
+    out = tmp_path / "m.plan"
+    result = run(plan, "--format", "qgc", "--out", out, "--mesh", mesh_file)
+    assert result.exit_code == 0, result.output
+    assert "home: (10.00, 10.00, 0.00) m, the mesh's lowest surface below the first initial " \
+        "camera init_0" in result.output
+    plan_json = json.loads(out.read_text())["mission"]
+    _, _, home_h = pymap3d.enu2geodetic(10.0, 10.0, 0.0, ORIGIN.lat_deg, ORIGIN.lon_deg,
+                                        ORIGIN.alt_m)
+    assert plan_json["plannedHomePosition"][2] == pytest.approx(home_h, abs=1e-3)
+    # --home X,Y takes its height from the mesh.
+    result = run(plan, "--format", "qgc", "--out", out, "--mesh", mesh_file, "--home", "10,2")
+    assert result.exit_code == 0, result.output
+    assert "home: (10.00, 2.00, 0.00) m, the mesh's lowest surface at --home 10,2" in \
+        result.output
+
+
+@pytest.mark.parametrize(("home", "needle"), [("10,10,30", "30.00 m above the nearest surface"),
+                                              ("10,10,-5", "5.00 m below the nearest surface"),
+                                              ("80,80,0", "outside the mesh")])
+def test_a_home_off_the_mesh_is_refused(tmp_path, mesh_file, home, needle):
+    plan = plan_file(tmp_path / "p.json", planned=CLEAR_OF_TREES)
+    out = tmp_path / "m.plan"
+    result = run(plan, "--format", "qgc", "--out", out, "--mesh", mesh_file, "--home", home)
+    assert result.exit_code == 2, result.output
+    assert "safety: home:" in result.output and needle in result.output
+    assert "nothing written" in result.output and not out.exists()
+
+
+def test_ardupilot_notes_and_the_older_photo_command(plan, tmp_path):
+    out = tmp_path / "m.waypoints"
+    result = run(plan, "--format", "wpl", "--out", out, "--autopilot", "ardupilot")
+    assert result.exit_code == 0, result.output
+    assert "CONDITION_YAW" in result.output and "4.4" in result.output
+    commands = [int(line.split("\t")[3]) for line in out.read_text().splitlines()[1:]]
+    assert commands.count(2000) == 4 and commands.count(115) == 4
+    result = run(plan, "--format", "wpl", "--out", out, "--autopilot", "ardupilot",
+                 "--photo-command", "digicam-control")
+    assert result.exit_code == 0, result.output
+    assert "4.4" not in result.output
+    commands = [int(line.split("\t")[3]) for line in out.read_text().splitlines()[1:]]
+    assert commands.count(203) == 4 and 2000 not in commands
+    one_line_error(run(plan, "--format", "wpl", "--out", out, "--photo-command", "shutter"),
+                   "--photo-command")

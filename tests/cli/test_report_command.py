@@ -162,7 +162,7 @@ def test_bad_input_is_one_line_and_exit_2(toy_inputs, plan_folder, study_folder,
                    "--max-faces")
     one_line_error(run("report", plan_folder, "--mesh", mesh, "--out", out, "--seed", -1),
                    "--seed")
-    one_line_error(run("report", plan_folder, "--mesh", mesh, "--out", out, "--home", "1,2"),
+    one_line_error(run("report", plan_folder, "--mesh", mesh, "--out", out, "--home", "1,2,3,4"),
                    "--home")
     one_line_error(run("report", plan_folder, "--mesh", tmp_path / "none.ply", "--out", out),
                    "none.ply")

@@ -11,15 +11,18 @@ from hypothesis import strategies as st
 from nbvplan.errors import InputError
 from nbvplan.flight import (
     CLIMB_POINT_NAME,
+    HOME_NAME,
     FlightConfig,
     SafetyConfig,
     flight_time_s,
     height_above_surface_m,
+    home_problem,
     mesh_distance_m,
     order_views,
     path_length_m,
     plan_route,
     segment_triangle_distance_m,
+    surface_heights_m,
 )
 from nbvplan.scene import Scene
 
@@ -66,6 +69,7 @@ def segment_box_distance(p: np.ndarray, q: np.ndarray) -> float:
     (SafetyConfig, "max_lift_m", math.inf),
     (SafetyConfig, "lift_step_m", 0.0),
     (SafetyConfig, "agl_spacing_m", 0.01),
+    (SafetyConfig, "home_tolerance_m", 0.0),
 ])
 def test_configs_refuse_out_of_range_values_naming_the_field(cls, field, value):
     with pytest.raises(InputError) as caught:
@@ -251,3 +255,29 @@ def test_plan_route_checks_its_arrays():
         plan_route(["a", "b"], np.zeros((3, 3)), np.ones(2), np.random.default_rng(0))
     with pytest.raises(InputError, match="values"):
         plan_route(["a"], np.zeros((1, 3)), [math.nan], np.random.default_rng(0))
+
+
+def test_surfaces_along_a_vertical_line_top_to_bottom():
+    scene = tree_scene()
+    # Through the tree: its top, its bottom (on the ground) and the ground; beside it, the
+    # ground only; off the mesh, nothing.
+    np.testing.assert_allclose(surface_heights_m(scene, (10.0, 10.0)), [10.0, 0.0], atol=1e-4)
+    np.testing.assert_allclose(surface_heights_m(scene, (0.0, 0.0)), [0.0], atol=1e-4)
+    assert surface_heights_m(scene, (80.0, 0.0)).size == 0
+
+
+@pytest.mark.parametrize(("home", "problem"), [
+    ((0.0, 0.0, 0.0), None), ((0.0, 0.0, 0.9), None), ((0.0, 0.0, -0.9), None),
+    ((10.0, 10.0, 10.0), None),  # on the tree's top: on the mesh (the climb check judges it)
+    ((0.0, 0.0, 25.0), "25.00 m above"), ((0.0, 0.0, -3.0), "3.00 m below"),
+    ((80.0, 0.0, 0.0), "outside the mesh")])
+def test_home_must_lie_on_the_mesh(home, problem):
+    scene = tree_scene()
+    found = home_problem(scene, home, 1.0)
+    assert (found is None) == (problem is None)
+    if problem:
+        assert problem in found
+        route = plan_route(["a"], np.array([[0.0, -8.0, 15.0]]), np.ones(1),
+                           np.random.default_rng(0), home_w=home, scene=scene)
+        assert route.unresolved and route.unresolved[0].view == HOME_NAME
+        assert problem in route.unresolved[0].problem

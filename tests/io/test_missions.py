@@ -134,7 +134,9 @@ def test_qgc_plan(views, altitude, autopilot):
 
 
 def check_mavlink_items(items, expected, frame, autopilot):
-    """Waypoints in order; each view: gimbal, waypoint, one photo; headings and pitch exact."""
+    """Waypoints in order; each view: gimbal (and ArduPilot's yaw), waypoint with the settle
+    hold, one photo, a delay; headings and pitch exact. What the drone does with them is
+    checked in test_mission_semantics.py."""
     gimbal = 1000 if autopilot == "px4" else 205
     waypoints = [k for k, (command, _, _) in enumerate(items) if command == 16]
     assert len(waypoints) == len(expected)
@@ -146,12 +148,19 @@ def check_mavlink_items(items, expected, frame, autopilot):
         assert params[3] == want[4]
         if want[0] is None:
             continue
-        assert items[k - 1][0] == gimbal and items[k - 1][2][0] == want[5]
-        assert params[0] == FLIGHT.hover_per_photo_s + FLIGHT.gimbal_settle_s
-        capture = items[k + 1]
+        before = [c for c, _, _ in items[k - (2 if autopilot == "ardupilot" else 1):k]]
+        assert before == ([gimbal, 115] if autopilot == "ardupilot" else [gimbal])
+        gimbal_params = items[k - len(before)][2]
+        assert gimbal_params[0] == want[5]
+        if autopilot == "ardupilot":
+            assert items[k - 1][2][0] == want[4] and items[k - 1][2][3] == 0  # absolute
+        # The settle time, rounded up to whole seconds for ArduPilot (1.5 s -> 2 s).
+        assert params[0] == (2.0 if autopilot == "ardupilot" else FLIGHT.gimbal_settle_s)
+        capture, delay = items[k + 1], items[k + 2]
         assert capture[0] == 2000 and capture[2][2] == 1  # one image
         photos += 1
         assert capture[2][3] == photos  # its sequence number
+        assert delay[0] == 93 and delay[2][0] == FLIGHT.hover_per_photo_s
     assert sum(command == 2000 for command, _, _ in items) == photos == len(expected) - 2
 
 
@@ -181,6 +190,8 @@ def test_wpml_kmz(views, drone):
     archive = zipfile.ZipFile(io.BytesIO(render_mission(mission, "wpml", drone=drone)))
     assert sorted(archive.namelist()) == ["wpmz/template.kml", "wpmz/waylines.wpml"]
     expected = expected_waypoints(views, route, "relative")
+    _, _, home_h = pymap3d.enu2geodetic(*route.home_w, ORIGIN.lat_deg, ORIGIN.lon_deg,
+                                        ORIGIN.alt_m)
     enums = {"m3e": (77, 0, 66), "m30": (67, 0, 52), "m300": (60, 0, 42), "m350": (89, 0, 42)}
     for name, height_tag in (("wpmz/waylines.wpml", "executeHeight"),
                              ("wpmz/template.kml", "height")):
@@ -204,6 +215,11 @@ def test_wpml_kmz(views, drone):
             assert int(placemark.findtext(f"{WPML}index")) == index
             lon, lat = placemark.findtext(f"{KML}Point/{KML}coordinates").split(",")
             assert_position(lat, lon, placemark.findtext(f"{WPML}{height_tag}"), want)
+            if height_tag == "height":
+                # The WGS84 ellipsoid height of the same point (the origin's altitude taken as
+                # ellipsoidal), not the height above take-off.
+                assert float(placemark.findtext(f"{WPML}ellipsoidHeight")) == pytest.approx(
+                    home_h + want[3], abs=1e-3)
             heading = placemark.find(f"{WPML}waypointHeadingParam")
             assert heading.findtext(f"{WPML}waypointHeadingMode") == "smoothTransition"
             assert float(heading.findtext(f"{WPML}waypointHeadingAngle")) == \
@@ -213,7 +229,10 @@ def test_wpml_kmz(views, drone):
             if want[0] is None:
                 assert functions == []
                 continue
-            assert functions.count("takePhoto") == 1 and functions[0] == "gimbalRotate"
+            # DJI's order: the gimbal, a hover for it to settle and for the photo, the photo.
+            assert functions == ["gimbalRotate", "hover", "takePhoto"]
+            hover = actions[1].find(f"{WPML}actionActuatorFuncParam")
+            assert float(hover.findtext(f"{WPML}hoverTime")) == pytest.approx(3.5)
             rotate = actions[0].find(f"{WPML}actionActuatorFuncParam")
             assert rotate.findtext(f"{WPML}gimbalRotateMode") == "absoluteAngle"
             assert float(rotate.findtext(f"{WPML}gimbalPitchRotateAngle")) == want[5]
@@ -233,10 +252,12 @@ def test_litchi_csv(views):
         assert float(row["heading(deg)"]) == want[4]
         assert float(row["gimbalpitchangle"]) == want[5]
         assert row["gimbalmode"] == "2" and row["altitudemode"] == "0"
-        assert row["actiontype1"] == ("1" if want[0] else "-1")
-        assert all(row[f"actiontype{k}"] == "-1" for k in range(2, 16))
+        # A view: stay (0) for the settle time and the hover in ms, then take a photo (1).
+        actions = [(row[f"actiontype{k}"], row[f"actionparam{k}"]) for k in range(1, 16)]
+        used = [("0", "3500"), ("1", "0")] if want[0] else []
+        assert actions == used + [("-1", "0")] * (15 - len(used))
         assert float(row["speed(m/s)"]) == FLIGHT.cruise_speed_m_s
-    assert sum(row["actiontype1"] == "1" for row in rows) == len(views)
+    assert sum(row["actiontype2"] == "1" for row in rows) == len(views)
 
 
 @pytest.mark.parametrize("altitude", ["relative", "amsl"])

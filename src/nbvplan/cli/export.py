@@ -1,9 +1,8 @@
 """``nbvplan export``: a plan as a flyable mission (QGroundControl, MAVLink, DJI, Litchi, maps).
 
-The command orders the planned views into a short route (:mod:`nbvplan.flight`), checks it
-against the mesh when one is given, prints every safety finding and the route summary, and
-writes the mission atomically (:mod:`nbvplan.io.missions`). All input is checked before the
-route is computed; bad input is one line and exit code 2.
+What is flown and where the take-off point comes from is :mod:`nbvplan.runs.export`'s to say;
+this command parses the options, prints the safety findings, the take-off point, the notes for
+the pilot and the route summary.
 """
 
 from __future__ import annotations
@@ -11,21 +10,28 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated
 
-import numpy as np
 import typer
 from rich.markup import escape
 
 from nbvplan.cli.app import app
 from nbvplan.cli.common import (
     MESH_HELP,
-    check_seed,
     console,
     handles_input_errors,
+    option_errors,
     out_console,
     parse_numbers,
     parse_origin,
 )
-from nbvplan.errors import InputError
+from nbvplan.flight import FlightConfig, SafetyConfig
+from nbvplan.runs.export import ExportOptions, run_export
+
+EXPORT_DEFAULTS = ExportOptions()
+FLIGHT_DEFAULTS = FlightConfig()
+SAFETY_DEFAULTS = SafetyConfig()
+EXPORT_OPTION_NAMES = {"cruise_speed_m_s": "--speed", "max_flight_time_s": "--battery-s",
+                       "clearance_m": "--clearance", "min_agl_m": "--min-agl",
+                       "fmt": "--format", "home_m": "--home"}
 
 
 @app.command()
@@ -44,22 +50,34 @@ def export(
         "--mesh", help=f"{MESH_HELP} With it, every waypoint and leg is checked for "
         "clearance and height, and fixed or dropped.")] = None,
     home: Annotated[str | None, typer.Option(
-        "--home", help="X,Y,Z take-off point in the local frame, metres (default 0,0,0).")] = None,
+        "--home", help="X,Y,Z take-off point in the local frame, metres; every height counts "
+        "from it. On the mesh with --mesh (X,Y alone takes Z from it). Default: the ground "
+        "below the first initial camera (from --mesh, or from a DJI photo's height above "
+        "take-off).")] = None,
     autopilot: Annotated[str, typer.Option(
-        "--autopilot", help="px4 or ardupilot (qgc and wpl: gimbal command, firmware).")] = "px4",
+        "--autopilot", help="px4 or ardupilot (qgc and wpl: gimbal and heading commands, "
+        "firmware).")] = EXPORT_DEFAULTS.autopilot,
+    photo_command: Annotated[str, typer.Option(
+        "--photo-command", help="qgc and wpl: image-start-capture (MAV_CMD_IMAGE_START_CAPTURE: "
+        "PX4, ArduPilot 4.4 or later) or digicam-control (MAV_CMD_DO_DIGICAM_CONTROL: "
+        "ArduPilot before 4.4).")] = EXPORT_DEFAULTS.photo_command,
     drone: Annotated[str, typer.Option(
-        "--drone", help="m3e (Mavic 3 Enterprise), m30, m300 or m350 (wpml).")] = "m3e",
+        "--drone", help="m3e (Mavic 3 Enterprise), m30, m300 or m350 (wpml).")
+    ] = EXPORT_DEFAULTS.drone,
     clearance: Annotated[float, typer.Option(
-        "--clearance", help="Smallest distance to the mesh, metres.")] = 3.0,
+        "--clearance", help="Smallest distance to the mesh, metres.")
+    ] = SAFETY_DEFAULTS.clearance_m,
     min_agl: Annotated[float, typer.Option(
-        "--min-agl", help="Smallest height above the surface beneath, metres.")] = 5.0,
-    speed: Annotated[float, typer.Option("--speed", help="Cruise speed, m/s.")] = 5.0,
+        "--min-agl", help="Smallest height above the surface beneath, metres.")
+    ] = SAFETY_DEFAULTS.min_agl_m,
+    speed: Annotated[float, typer.Option("--speed", help="Cruise speed, m/s.")
+                     ] = FLIGHT_DEFAULTS.cruise_speed_m_s,
     battery_s: Annotated[float | None, typer.Option(
         "--battery-s", help="Longest flight, seconds: the lowest-value views are dropped "
         "until the route fits.")] = None,
     altitude: Annotated[str, typer.Option(
         "--altitude", help="relative (above take-off) or amsl (above mean sea level: qgc, wpl, "
-        "kml, geojson).")] = "relative",
+        "kml, geojson).")] = EXPORT_DEFAULTS.altitude,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the route search's random "
                                                      "restarts.")] = 0,
 ) -> None:
@@ -67,97 +85,38 @@ def export(
 
     Example: nbvplan export plan/plan.json --format qgc --out mission.plan --mesh scene.ply
     """
-    from nbvplan.flight import plan_route
-    from nbvplan.io.atomic import ensure_writable_dir
-    from nbvplan.io.cameras import read_camera_file
-    from nbvplan.io.missions import (
-        ALTITUDE_MODES,
-        ALTITUDES_BY_FORMAT,
-        AUTOPILOTS,
-        DRONES,
-        FORMATS,
-        build_mission,
-        write_mission,
-    )
+    with option_errors(EXPORT_OPTION_NAMES):
+        flight = FlightConfig(cruise_speed_m_s=speed, max_flight_time_s=battery_s)
+        safety = SafetyConfig(clearance_m=clearance, min_agl_m=min_agl)
+        options = ExportOptions(
+            fmt=fmt, autopilot=autopilot, photo_command=photo_command, drone=drone,
+            altitude=altitude, home_m=_parse_home(home), origin=parse_origin(origin),
+            flight=flight, safety=safety, seed=seed)
 
-    check_seed(seed)
-    _check_choice(fmt, FORMATS, "--format")
-    _check_choice(autopilot, AUTOPILOTS, "--autopilot")
-    _check_choice(drone, tuple(DRONES), "--drone")
-    _check_choice(altitude, ALTITUDE_MODES, "--altitude")
-    if altitude not in ALTITUDES_BY_FORMAT[fmt]:
-        raise InputError("--altitude", "", f"{fmt} missions take relative altitudes only")
-    given_origin = parse_origin(origin)
-    home_w = np.array(parse_numbers(home, 3, "--home") or (0.0, 0.0, 0.0))
-    flight, safety = _configs(speed, battery_s, clearance, min_agl)
-    if out.is_dir():
-        raise InputError(str(out), "--out", "is a folder; give a file name")
-    ensure_writable_dir(out.parent)
+    def on_route(route) -> None:
+        for finding in route.findings:
+            style = "yellow" if finding.resolved else "bold red"
+            text = escape(f"{finding.view}: {finding.problem} -> {finding.action}")
+            console.print(f"[{style}]safety:[/] {text}", highlight=False, soft_wrap=True)
 
-    camera_file = read_camera_file(plan)
-    planned = sorted((r for r in camera_file.cameras if r.role == "planned"),
-                     key=lambda r: r.step)
-    if not planned:
-        raise InputError(str(plan), "cameras", 'has no planned camera (role "planned")')
-    geo = camera_file.origin or given_origin
-    if geo is None:
-        raise InputError(str(plan), "origin", "missing; the plan has no origin: give "
-                         "--origin LAT,LON,ALT")
-    if camera_file.origin is not None and given_origin not in (None, camera_file.origin):
+    run = run_export(plan, out, options, mesh, on_route)
+    if run.ignored_origin:
         console.print("note: the plan has an origin; --origin is ignored")
-    scene = None
-    if mesh is not None:
-        from nbvplan.io.mesh import load_scene
-
-        scene = load_scene(mesh)
-
-    route = plan_route([r.camera.name for r in planned],
-                       [r.camera.position_m for r in planned], _view_values(planned),
-                       np.random.default_rng(seed), home_w, flight, scene, safety)
-    for finding in route.findings:
-        style = "yellow" if finding.resolved else "bold red"
-        text = escape(f"{finding.view}: {finding.problem} -> {finding.action}")
-        console.print(f"[{style}]safety:[/] {text}", highlight=False, soft_wrap=True)
-    if route.unresolved:
-        raise InputError("--home", "", "the flight is not safe (see above); nothing written")
-    if not route.order:
-        raise InputError(str(plan), "cameras", "no view is left to fly (every one dropped)")
-    mission = build_mission([r.camera for r in planned], [r.step for r in planned], route,
-                            geo, altitude, scene, name=f"nbvplan {plan.stem}")
-    write_mission(out, mission, fmt, autopilot, drone)
-    if autopilot == "ardupilot" and fmt in ("qgc", "wpl"):
-        # ArduCopter yaws by its WP_YAW_BEHAVIOR parameter, not by a waypoint's heading field.
-        console.print("[yellow]note:[/] ArduCopter does not fly a waypoint's heading field; "
-                      "the photos' headings follow its WP_YAW_BEHAVIOR setting, not the plan",
-                      highlight=False, soft_wrap=True)
-    _print_summary(route, out, fmt)
+    if run.home_found is not None:
+        point = run.home_w
+        console.print(escape(f"home: ({point[0]:.2f}, {point[1]:.2f}, {point[2]:.2f}) m, "
+                             f"{run.home_found}; give --home to choose another take-off "
+                             "point"), highlight=False, soft_wrap=True)
+    for note in run.notes:
+        console.print(f"[yellow]note:[/] {escape(note)}", highlight=False, soft_wrap=True)
+    _print_summary(run.route, out, fmt)
 
 
-def _check_choice(value: str, choices: tuple[str, ...], option: str) -> None:
-    if value not in choices:
-        raise InputError(option, "", f"must be one of {', '.join(choices)}; got {value!r}")
-
-
-def _configs(speed, battery_s, clearance, min_agl):
-    """FlightConfig and SafetyConfig, with their errors naming the option."""
-    from nbvplan.flight import FlightConfig, SafetyConfig
-
-    options = {"cruise_speed_m_s": "--speed", "max_flight_time_s": "--battery-s",
-               "clearance_m": "--clearance", "min_agl_m": "--min-agl"}
-    try:
-        return (FlightConfig(cruise_speed_m_s=speed, max_flight_time_s=battery_s),
-                SafetyConfig(clearance_m=clearance, min_agl_m=min_agl))
-    except InputError as error:
-        raise InputError(options.get(error.field, error.field), "", error.message) from None
-
-
-def _view_values(planned) -> np.ndarray:
-    """What each view is worth: its newly seen vertex count where every view has one, else its
-    fitness (a count is comparable across views; fitness is what the planner maximised)."""
-    counts = [r.extra.get("n_newly_seen") for r in planned]
-    if all(isinstance(c, int | float) and not isinstance(c, bool) for c in counts):
-        return np.array(counts, dtype=np.float64)
-    return np.array([r.fitness for r in planned], dtype=np.float64)
+def _parse_home(text: str | None) -> tuple[float, ...] | None:
+    """``--home`` as 3 numbers, or 2 (x, y: the height from the mesh); None when not given."""
+    if text is not None and text.count(",") == 1:
+        return parse_numbers(text, 2, "--home")
+    return parse_numbers(text, 3, "--home")
 
 
 def _print_summary(route, out: Path, fmt: str) -> None:

@@ -21,7 +21,7 @@ from nbvplan.cli.common import (
 )
 from nbvplan.report.html import DEFAULT_MAX_FACES
 
-REPORT_OPTION_NAMES = {"home_w": "--home"}
+REPORT_OPTION_NAMES = {"home_m": "--home"}
 
 
 @app.command()
@@ -37,8 +37,9 @@ def report(
         "--max-faces", help="Most triangles in the 3D view; larger meshes are simplified by "
         "vertex clustering.")] = DEFAULT_MAX_FACES,
     home: Annotated[str | None, typer.Option(
-        "--home", help="X,Y,Z take-off point of the route in the local frame, metres "
-        "(default 0,0,0, as nbvplan export).")] = None,
+        "--home", help="X,Y,Z (or X,Y on the mesh) take-off point of the route in the local "
+        "frame, metres (default: the ground below the first initial camera, as nbvplan "
+        "export finds it with --mesh).")] = None,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the route search's random "
                                                      "restarts (as nbvplan export).")] = 0,
 ) -> None:
@@ -48,13 +49,13 @@ def report(
     """
     from nbvplan.runs.report import run_report
 
-    home_w = parse_numbers(home, 3, "--home") or (0.0, 0.0, 0.0)
+    home_m = parse_numbers(home, 2 if home and home.count(",") == 1 else 3, "--home")
     with LazyProgress() as progress, option_errors(REPORT_OPTION_NAMES):
         def on_task(name: str, total: int):
             task = progress.add_task(name, total=total)
             return lambda n: progress.update(task, advance=n)
 
-        written = run_report(folder, out, mesh, max_faces, home_w, seed, on_task)
+        written = run_report(folder, out, mesh, max_faces, home_m, seed, on_task)
     out_console.print(f"wrote {written.out} ({written.size_bytes / 1024:.0f} kB): "
                       f"{written.n_initial} initial cameras, {written.n_views} planned views, "
                       f"{written.n_faces:,} faces", highlight=False, soft_wrap=True)

@@ -10,6 +10,8 @@ y north, z up).
 - :func:`height_above_surface_m` casts a downward ray (``Scene.cast_rays``); the surface is the
   first face below (terrain or canopy). Where no face lies beneath (outside the mesh), the
   mesh's lowest point stands in for the ground.
+- :func:`surface_heights_m` lists every face a vertical line crosses, top to bottom: the
+  canopy and the ground under it, for the checks of the take-off point.
 """
 
 from __future__ import annotations
@@ -255,3 +257,37 @@ def height_above_surface_m(scene: Scene, points_w: np.ndarray) -> tuple[np.ndarr
     found = face >= 0
     fallback = points[:, 2] - scene.bounds_m[0, 2]
     return np.where(found, distance, fallback), found
+
+
+_MAX_SURFACES = 256
+"""Most faces :func:`surface_heights_m` follows down one vertical line."""
+_STEP_PAST_HIT_M = 1e-3
+"""How far below a hit the next downward ray starts: above the ray engine's float32 round-off
+at a kilometre from its origin (0.06 mm), far below any feature of a forest."""
+
+
+def surface_heights_m(scene: Scene, xy_m) -> np.ndarray:
+    """Heights of every face the vertical line through ``xy_m`` crosses, highest first.
+
+    Parameters
+    ----------
+    xy_m : (2,) float, metres, mesh frame
+
+    Returns
+    -------
+    (K,) float64, metres, mesh frame, descending; empty where the line misses the mesh. The
+    last entry is the lowest surface there (the ground, under any canopy); faces closer
+    together than a millimetre count once.
+    """
+    x, y = (float(v) for v in np.asarray(xy_m, dtype=np.float64).reshape(2))
+    top = float(scene.bounds_m[1, 2]) + 1.0
+    origin = np.array([[x, y, top]])
+    down = np.array([[0.0, 0.0, -1.0]])
+    heights: list[float] = []
+    for _ in range(_MAX_SURFACES):
+        face, distance = scene.cast_rays(origin, down)
+        if face[0] < 0:
+            break
+        heights.append(float(origin[0, 2] - distance[0]))
+        origin = origin - [[0.0, 0.0, distance[0] + _STEP_PAST_HIT_M]]
+    return np.array(heights, dtype=np.float64)

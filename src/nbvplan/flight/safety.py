@@ -33,7 +33,10 @@ Safety, when a :class:`~nbvplan.scene.Scene` is given:
 
 The vertical take-off and landing column is checked from twice the clearance above home up to
 the climb point: below that the drone is taking off or landing, which the pilot oversees. Home
-must be on the ground (relative altitudes count from it): a home below the terrain fails here.
+must be on the mesh (relative altitudes count from it, so a home in the air or under the
+ground shifts every height of the mission): a home farther than
+``SafetyConfig.home_tolerance_m`` above or below every surface at its (x, y), or outside the
+mesh, is an unresolved finding (:func:`home_problem`).
 """
 
 from __future__ import annotations
@@ -45,12 +48,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from nbvplan.checks import check_integer, check_number, finite_array
-from nbvplan.flight.clearance import height_above_surface_m, mesh_distance_m
+from nbvplan.flight.clearance import height_above_surface_m, mesh_distance_m, surface_heights_m
 from nbvplan.flight.tour import order_views, path_length_m
 from nbvplan.scene import Scene
 
 CLIMB_POINT_NAME = "climb point"
 """How findings and legs name the point above home where the flight begins and ends."""
+HOME_NAME = "home"
+"""How findings name the take-off and landing point."""
 
 _DISTANCE_TOLERANCE_M = 1e-9
 """Slack on the clearance and height comparisons, so that a waypoint exactly at the limit
@@ -109,6 +114,9 @@ class SafetyConfig:
     """Lift increment in metres; in (0, 50]."""
     agl_spacing_m: float = 1.0
     """Spacing in metres of the height samples along each leg; in [0.05, 100]."""
+    home_tolerance_m: float = 1.0
+    """How far home may be above or below the nearest surface of the mesh at its (x, y), in
+    metres (a mesh's noise, grass, the drone's landing gear); in (0, 10]."""
 
     def __post_init__(self) -> None:
         check_number("clearance_m", self.clearance_m, 0.0, 100.0, low_open=True)
@@ -116,6 +124,7 @@ class SafetyConfig:
         check_number("max_lift_m", self.max_lift_m, 0.0, 500.0)
         check_number("lift_step_m", self.lift_step_m, 0.0, 50.0, low_open=True)
         check_number("agl_spacing_m", self.agl_spacing_m, 0.05, 100.0)
+        check_number("home_tolerance_m", self.home_tolerance_m, 0.0, 10.0, low_open=True)
 
 
 @dataclass(frozen=True)
@@ -211,6 +220,27 @@ def _flight_points(home_w: np.ndarray, climb_w: np.ndarray, views_w: np.ndarray)
     return np.vstack([home_w, climb_w, np.reshape(views_w, (-1, 3)), climb_w, home_w])
 
 
+def home_problem(scene: Scene, home_w, tolerance_m: float) -> str | None:
+    """None if ``home_w`` lies on the mesh, else what is wrong with it, with the numbers.
+
+    On the mesh: within ``tolerance_m`` (metres) above or below one of the surfaces the vertical
+    line through it crosses (:func:`~nbvplan.flight.clearance.surface_heights_m`), the ground
+    under a canopy included. ``home_w``: (3,) float, metres, mesh frame.
+    """
+    home = np.asarray(home_w, dtype=np.float64).reshape(3)
+    surfaces = surface_heights_m(scene, home[:2])
+    where = f"({home[0]:.2f}, {home[1]:.2f}, {home[2]:.2f})"
+    if len(surfaces) == 0:
+        return f"{where} is outside the mesh (no face above or below it)"
+    nearest = float(surfaces[np.argmin(np.abs(surfaces - home[2]))])
+    gap = home[2] - nearest
+    if abs(gap) <= tolerance_m + _DISTANCE_TOLERANCE_M:
+        return None
+    side = "above" if gap > 0 else "below"
+    return (f"{where} is {abs(gap):.2f} m {side} the nearest surface of the mesh there "
+            f"(z = {nearest:.2f} m; tolerance {tolerance_m:g} m)")
+
+
 
 # --- the whole flight ------------------------------------------------------------------------
 
@@ -229,7 +259,8 @@ def plan_route(names: Sequence[str], positions_w: np.ndarray, values: np.ndarray
         sees); the battery budget drops the lowest first (the later one on a tie), and a failing
         leg drops its lower-value end
     rng : seeds the random restarts of the ordering
-    home_w : (3,) float: take-off and landing point
+    home_w : (3,) float: take-off and landing point; every height of the mission counts from
+        it, so with a scene it must lie on the mesh (see the module docstring)
     flight, safety : configurations (defaults when None); ``safety`` is used only with a scene
     scene : the mesh to keep clear of, or None to skip the safety checks
 
@@ -247,6 +278,7 @@ def plan_route(names: Sequence[str], positions_w: np.ndarray, values: np.ndarray
     climb = home + np.array([0.0, 0.0, flight.takeoff_height_m])
     state = _FlightState(names, positions.copy(), values, home, climb, flight, safety, scene)
     if scene is not None:
+        state.check_home()
         state.check_climb()
         state.check_waypoints()
     order = state.settle(rng)
@@ -289,6 +321,13 @@ class _FlightState:
             else:
                 problems.append(None)
         return problems
+
+    def check_home(self) -> None:
+        problem = home_problem(self.scene, self.home, self.safety.home_tolerance_m)
+        if problem is not None:
+            self.findings.append(SafetyFinding(
+                HOME_NAME, problem, "none: heights count from home; take off from the mesh's "
+                "ground", resolved=False))
 
     def check_climb(self) -> None:
         bottom = self.home + np.array([0.0, 0.0, 2.0 * self.safety.clearance_m])

@@ -14,7 +14,8 @@ Where the page's content comes from:
   views without the planner's ``n_newly_seen`` (study methods) get it counted the same way.
 - Renders: meshes with face labels (the simulator's) get an image of every camera at
   :data:`RENDER_SCALE` of its size; a regenerated forest's images show its hidden targets.
-- Route: :func:`nbvplan.flight.plan_route` orders each set's planned views from ``--home`` with
+- Route: :func:`nbvplan.flight.plan_route` orders each set's planned views from the take-off
+  point (:func:`nbvplan.runs.export.takeoff_point`, as export finds it with ``--mesh``) with
   ``--seed``: the order ``nbvplan export`` flies with the same options, before the mesh checks
   that export runs with ``--mesh``.
 - Figures: every PNG in the folder, embedded.
@@ -35,11 +36,12 @@ from nbvplan.coverage import sequence_coverage
 from nbvplan.errors import InputError
 from nbvplan.flight import plan_route
 from nbvplan.io.atomic import ensure_writable_dir, write_text_atomic
-from nbvplan.io.cameras import read_camera_file
+from nbvplan.io.cameras import CameraRecord, read_camera_file
 from nbvplan.io.mesh import load_scene
 from nbvplan.io.study_file import read_results_json, read_study_config
 from nbvplan.planner import roi_vertex_ids
 from nbvplan.report.html import DEFAULT_MAX_FACES, ReportCamera, ReportInputs, ViewSet, report_html
+from nbvplan.runs.export import takeoff_point
 from nbvplan.scene import Scene
 from nbvplan.sim.render import render
 from nbvplan.sim.study import make_forest
@@ -69,16 +71,19 @@ class ReportRun:
 
 
 def run_report(folder: Path, out: Path, mesh: Path | None = None,
-               max_faces: int = DEFAULT_MAX_FACES, home_w=(0.0, 0.0, 0.0), seed: int = 0,
+               max_faces: int = DEFAULT_MAX_FACES, home_m: tuple[float, ...] | None = None,
+               seed: int = 0,
                on_task: TaskStarter = _no_progress) -> ReportRun:
     """Write the HTML page of ``folder`` (a plan, select, simulate or demo folder) to ``out``.
 
-    ``home_w`` (3,) metres and ``seed`` are the take-off point and the route search's seed, as
-    ``nbvplan export`` takes them.
+    ``home_m`` (x, y, z), or (x, y) on the mesh, and ``seed`` are the take-off point and the
+    route search's seed, as ``nbvplan export`` takes them (None: the ground below the first
+    initial camera, as export finds it with ``--mesh``).
     """
     check_integer("seed", seed, 0)
     check_integer("max_faces", max_faces, 1)
-    home_w = finite_array("home_w", home_w, (3,))
+    if home_m is not None:
+        finite_array("home_m", home_m, (len(home_m),))
     if out.is_dir():
         raise InputError(str(out), "--out", "is a folder; give a file name")
     ensure_writable_dir(out.parent)
@@ -98,6 +103,8 @@ def run_report(folder: Path, out: Path, mesh: Path | None = None,
     content = _with_coverage(content, on_task)
     if content.render_scene is not None:
         content = _with_renders(content, on_task)
+    home_w, _ = takeoff_point(home_m, content.scene,
+                              [CameraRecord(c.camera, "initial") for c in content.initial])
     view_sets = tuple(_with_route(view_set, home_w, seed) for view_set in content.view_sets)
     scene = content.scene
     inputs = ReportInputs(

@@ -20,13 +20,13 @@ from nbvplan.io.missions.common import (
     build_mission,
     camera_footprint_w,
     compass_heading_deg,
-    enu_to_geodetic,
+    geodetic_from_enu,
     signed_heading_deg,
 )
 from nbvplan.io.missions.dji import DRONES, wpml_kmz_bytes
 from nbvplan.io.missions.litchi import litchi_csv
 from nbvplan.io.missions.maps import geojson_text, kml_text
-from nbvplan.io.missions.mavlink import AUTOPILOTS, qgc_plan_json, wpl_text
+from nbvplan.io.missions.mavlink import AUTOPILOTS, PHOTO_COMMANDS, qgc_plan_json, wpl_text
 
 FORMATS = ("qgc", "wpl", "wpml", "litchi", "kml", "geojson")
 """The mission formats, by their ``--format`` names."""
@@ -42,17 +42,19 @@ SUFFIXES = {"qgc": ".plan", "wpl": ".waypoints", "wpml": ".kmz", "litchi": ".csv
 
 __all__ = [
     "ALTITUDES_BY_FORMAT", "ALTITUDE_MODES", "AUTOPILOTS", "DRONES", "FORMATS", "Mission",
-    "MissionWaypoint", "SUFFIXES", "build_mission", "camera_footprint_w", "compass_heading_deg",
-    "enu_to_geodetic", "geojson_text", "kml_text", "litchi_csv", "qgc_plan_json",
-    "render_mission", "signed_heading_deg", "wpl_text", "wpml_kmz_bytes", "write_mission",
+    "MissionWaypoint", "PHOTO_COMMANDS", "SUFFIXES", "build_mission", "camera_footprint_w",
+    "compass_heading_deg", "geodetic_from_enu", "geojson_text", "kml_text", "litchi_csv",
+    "qgc_plan_json", "render_mission", "signed_heading_deg", "wpl_text", "wpml_kmz_bytes",
+    "write_mission",
 ]
 
 
 def render_mission(mission: Mission, fmt: str, autopilot: str = "px4",
-                   drone: str = "m3e") -> bytes:
+                   drone: str = "m3e", photo_command: str = "image-start-capture") -> bytes:
     """The file content of ``mission`` in format ``fmt`` (one of :data:`FORMATS`).
 
-    ``autopilot`` applies to ``qgc`` and ``wpl``, ``drone`` to ``wpml``.
+    ``autopilot`` and ``photo_command`` (one of :data:`PHOTO_COMMANDS`) apply to ``qgc`` and
+    ``wpl``, ``drone`` to ``wpml``.
 
     Raises
     ------
@@ -65,9 +67,9 @@ def render_mission(mission: Mission, fmt: str, autopilot: str = "px4",
         raise InputError("", "altitude", f"{fmt} takes {' or '.join(ALTITUDES_BY_FORMAT[fmt])} "
                          f"altitudes, not {mission.altitude}")
     if fmt == "qgc":
-        return qgc_plan_json(mission, autopilot).encode("utf-8")
+        return qgc_plan_json(mission, autopilot, photo_command=photo_command).encode("utf-8")
     if fmt == "wpl":
-        return wpl_text(mission, autopilot).encode("utf-8")
+        return wpl_text(mission, autopilot, photo_command=photo_command).encode("utf-8")
     if fmt == "wpml":
         return wpml_kmz_bytes(mission, drone)
     if fmt == "litchi":
@@ -78,6 +80,6 @@ def render_mission(mission: Mission, fmt: str, autopilot: str = "px4",
 
 
 def write_mission(path: str | os.PathLike, mission: Mission, fmt: str, autopilot: str = "px4",
-                  drone: str = "m3e") -> None:
+                  drone: str = "m3e", photo_command: str = "image-start-capture") -> None:
     """Write ``mission`` to ``path`` in format ``fmt``, atomically (see :func:`render_mission`)."""
-    write_bytes_atomic(path, render_mission(mission, fmt, autopilot, drone))
+    write_bytes_atomic(path, render_mission(mission, fmt, autopilot, drone, photo_command))

@@ -2,7 +2,7 @@
 
 A :class:`Mission` is the flight of a :class:`~nbvplan.flight.Route` in geographic terms: the climb
 point above home, the views in route order, the climb point again. Positions go from the local
-ENU frame to WGS84 in one place, :func:`enu_to_geodetic` (``pymap3d.enu2geodetic``, the frame's
+ENU frame to WGS84 in one place, :func:`geodetic_from_enu` (``pymap3d.enu2geodetic``, the frame's
 origin at ``GeoOrigin``).
 
 Altitudes (``Mission.altitude``):
@@ -15,6 +15,12 @@ Altitudes (``Mission.altitude``):
 
 Every writer states the mode in the file (a frame number, a mode field, a description or a
 property).
+
+No waypoint may be below the take-off point: :func:`build_mission` refuses a mission whose
+relative height anywhere is negative (a home given too high, or a frame whose z = 0 is not the
+ground, would otherwise send the drone tens of metres lower than planned, into the ground).
+With a mesh, :func:`nbvplan.flight.plan_route` has already kept every waypoint above the
+surface beneath and home on the mesh.
 """
 
 from __future__ import annotations
@@ -114,7 +120,7 @@ class Mission:
                 f"{self.origin.alt_m:g} m plus height in the local frame)")
 
 
-def enu_to_geodetic(points_w: np.ndarray, origin: GeoOrigin
+def geodetic_from_enu(points_w: np.ndarray, origin: GeoOrigin
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Local ENU points to WGS84.
 
@@ -193,7 +199,8 @@ def build_mission(cameras: Sequence[Camera], steps: Sequence[int], route: Route,
     Raises
     ------
     InputError
-        An unknown altitude mode, mismatched lengths, or a route with no view.
+        An unknown altitude mode, mismatched lengths, a route with no view, or a waypoint below
+        the take-off point (``route``: the view, its height and home's).
     """
     if altitude not in ALTITUDE_MODES:
         raise InputError("", "altitude", f"must be one of {', '.join(ALTITUDE_MODES)}; "
@@ -204,14 +211,22 @@ def build_mission(cameras: Sequence[Camera], steps: Sequence[int], route: Route,
         raise InputError("", "route", "has no view to fly")
     order = list(route.order)
     points = np.vstack([route.climb_w, route.positions_w[order], route.climb_w, route.home_w])
-    lat, lon, height = enu_to_geodetic(points, origin)
+    lat, lon, height = geodetic_from_enu(points, origin)
     # Millimetres: far below GNSS accuracy, and it spares pilots the float noise of the
     # round trip through the ellipsoid (409.99999999940957 for 410).
     height = np.round(height, ALTITUDE_DECIMALS)
     home_height = float(height[-1])
-    altitudes = np.round(height - home_height, ALTITUDE_DECIMALS) if altitude == "relative" \
-        else height
+    relative = np.round(height - home_height, ALTITUDE_DECIMALS)
+    altitudes = relative if altitude == "relative" else height
     flown = [cameras[i] for i in order]
+    below = np.flatnonzero(relative < 0)
+    if len(below):
+        row = int(below[np.argmin(relative[below])])
+        name = flown[row - 1].name if 0 < row <= len(flown) else TAKEOFF_NAME
+        raise InputError("", "route", f"{name} would fly {-relative[row]:.2f} m below the "
+                         f"take-off point (z = {points[row, 2]:.2f} m, home z = "
+                         f"{route.home_w[2]:.2f} m): every waypoint must be at or above "
+                         "take-off height (is home the real take-off point?)")
     waypoints = []
     for row, camera in enumerate([flown[0], *flown, flown[-1]]):
         is_view = 0 < row <= len(flown)
@@ -238,6 +253,6 @@ def _lonlat_ring(corners_w: np.ndarray, origin: GeoOrigin) -> np.ndarray:
     x, y = corners_w[:, 0], corners_w[:, 1]
     signed_area = 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)
     ring = corners_w if signed_area >= 0 else corners_w[::-1]
-    lat, lon, _ = enu_to_geodetic(ring, origin)
+    lat, lon, _ = geodetic_from_enu(ring, origin)
     lonlat = np.column_stack([lon, lat])
     return np.vstack([lonlat, lonlat[:1]])

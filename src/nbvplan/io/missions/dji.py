@@ -8,10 +8,24 @@ reaching it, with ``gimbalRotate`` (absolute pitch), a ``hover`` for the gimbal 
 ``takePhoto``. The flight starts and ends at the climb point above home; the mission ends with
 ``goHome``.
 
-Heights are always relative to the take-off point (``relativeToStartPoint``): DJI's absolute
-mode takes WGS84 *ellipsoidal* heights, which an origin given above mean sea level does not
-provide, and a geoid error of tens of metres is not a risk worth taking. The return-to-home
-height (``globalRTHHeight``) is the highest waypoint's, at least the take-off height.
+Heights. The aircraft flies heights relative to the take-off point: ``waylines.wpml`` has
+``executeHeightMode`` ``relativeToStartPoint`` and each ``executeHeight`` in metres above
+take-off, and ``template.kml`` has ``heightMode`` ``relativeToStartPoint`` with each
+``wpml:height`` the same. DJI's absolute mode would take WGS84 *ellipsoidal* heights, and
+whether the origin's altitude is one is not known offline (a DJI photo's AbsoluteAltitude is
+usually above mean sea level, and an OpenDroneMap grid's heights come from the photos): a
+geoid error of tens of metres is not a risk worth taking. The template's
+``wpml:ellipsoidHeight``, which the specification defines as the WGS84 ellipsoid height of the
+same point (required beside ``wpml:height`` when ``useGlobalHeight`` is 0), is written as such:
+home's geodetic height (:attr:`Mission.home_height_m`: the origin's ``alt_m`` plus home's local
+height, which pymap3d treats as ellipsoidal) plus the point's height above take-off. It is
+exact when the origin's altitude is ellipsoidal and off by the geoid separation (the same for
+every point) when it is above mean sea level; it is never flown, since execution is relative.
+The return-to-home height (``globalRTHHeight``) is the highest waypoint's, at least the take-off
+height.
+
+``template.kml`` also carries the required ``wpml:payloadParam`` (the main gimbal, its
+``imageFormat`` ``wide``: the lens the photos are taken with).
 
 Drone and payload enumeration values, from DJI's Cloud API documentation, "DJI WPML > Common
 Elements" (developer.dji.com/doc/cloud-api-tutorial/en/api-reference/dji-wpml/common-element.html,
@@ -28,7 +42,13 @@ from dataclasses import dataclass
 from xml.etree import ElementTree as ET
 
 from nbvplan.errors import InputError
-from nbvplan.io.missions.common import KML_NS, Mission, MissionWaypoint, signed_heading_deg
+from nbvplan.io.missions.common import (
+    ALTITUDE_DECIMALS,
+    KML_NS,
+    Mission,
+    MissionWaypoint,
+    signed_heading_deg,
+)
 
 WPML_NS = "http://www.dji.com/wpmz/1.0.2"
 
@@ -57,6 +77,9 @@ _TAKEOFF_SECURITY_RANGE_M = (1.2, 1500.0)
 _RTH_HEIGHT_RANGE_M = (2.0, 1500.0)
 _PAYLOAD_POSITION = 0
 """The main gimbal (front left on the M300/M350)."""
+IMAGE_FORMAT = "wide"
+"""``wpml:imageFormat`` and the takePhoto lens: the wide camera, which every supported aircraft
+has (the Mavic 3E's main camera, the M30's and the H20's wide lens)."""
 # A fixed timestamp keeps the archive byte-identical for identical input.
 _ZIP_TIMESTAMP = (2024, 1, 1, 0, 0, 0)
 
@@ -92,6 +115,12 @@ def _document(mission: Mission, aircraft: DjiAircraft, template: bool) -> bytes:
     document = ET.SubElement(kml, f"{{{KML_NS}}}Document")
     document.append(ET.Comment(f" nbvplan: {mission.altitude_reference} "))
     if template:
+        document.append(ET.Comment(
+            " nbvplan: wpml:ellipsoidHeight = home's height in the origin's datum "
+            f"({mission.home_height_m:.3f} m; origin altitude {mission.origin.alt_m:g} m) plus "
+            "the height above take-off: the WGS84 ellipsoid height if the origin's altitude "
+            "is ellipsoidal; the aircraft flies wpml:height, above take-off "))
+    if template:
         _wpml(document, "author", "nbvplan")
     _mission_config(document, mission, aircraft)
     folder = ET.SubElement(document, f"{{{KML_NS}}}Folder")
@@ -120,7 +149,17 @@ def _document(mission: Mission, aircraft: DjiAircraft, template: bool) -> bytes:
     for index, waypoint in enumerate(mission.waypoints):
         _placemark(folder, index, waypoint, speed, template, group_id, mission)
         group_id += waypoint.takes_photo
+    if template:
+        payload = _wpml(folder, "payloadParam")
+        _wpml(payload, "payloadPositionIndex", _PAYLOAD_POSITION)
+        _wpml(payload, "imageFormat", IMAGE_FORMAT)
     return ET.tostring(kml, encoding="utf-8", xml_declaration=True)
+
+
+def ellipsoid_height_m(mission: Mission, waypoint: MissionWaypoint) -> float:
+    """``wpml:ellipsoidHeight`` of a waypoint of a relative mission: home's geodetic height
+    plus the height above take-off, metres (see the module docstring)."""
+    return round(mission.home_height_m + waypoint.altitude_m, ALTITUDE_DECIMALS)
 
 
 def _mission_config(parent: ET.Element, mission: Mission, aircraft: DjiAircraft) -> None:
@@ -152,8 +191,7 @@ def _placemark(folder: ET.Element, index: int, waypoint: MissionWaypoint, speed:
         f"{waypoint.lon_deg!r},{waypoint.lat_deg!r}")
     _wpml(placemark, "index", index)
     if template:
-        # Relative heights: DJI's ellipsoidHeight then equals height.
-        _wpml(placemark, "ellipsoidHeight", waypoint.altitude_m)
+        _wpml(placemark, "ellipsoidHeight", ellipsoid_height_m(mission, waypoint))
         _wpml(placemark, "height", waypoint.altitude_m)
         _wpml(placemark, "useGlobalHeight", 0)
         _wpml(placemark, "useGlobalSpeed", 0)
@@ -196,7 +234,7 @@ def _photo_actions(placemark: ET.Element, index: int, group_id: int,
         actions.append(("hover", [("hoverTime", settle_s)]))
     actions.append(("takePhoto", [
         ("payloadPositionIndex", _PAYLOAD_POSITION), ("fileSuffix", waypoint.name),
-        ("payloadLensIndex", "wide"), ("useGlobalPayloadLensIndex", 0)]))
+        ("payloadLensIndex", IMAGE_FORMAT), ("useGlobalPayloadLensIndex", 0)]))
     for action_id, (function, params) in enumerate(actions):
         action = _wpml(group, "action")
         _wpml(action, "actionId", action_id)

@@ -1,26 +1,45 @@
 """MAVLink missions: the QGroundControl ``.plan`` (JSON) and the plain-text ``QGC WPL 110``.
 
-Both are written from one list of mission items:
+Both are written from one list of mission items. How an autopilot runs them decides their order:
+a navigation command (``NAV_*``) flies or waits; the do-commands after it (``DO_*``,
+``CONDITION_*``, ``IMAGE_START_CAPTURE``) start only when it has completed, and run while the
+next navigation command flies. Per view, therefore:
 
-1. ``MAV_CMD_NAV_TAKEOFF`` (22) at home, up to the climb point's altitude;
-2. ``MAV_CMD_DO_CHANGE_SPEED`` (178): ground speed = the cruise speed the flight time assumes;
-3. the climb point as ``MAV_CMD_NAV_WAYPOINT`` (16), then per view: the gimbal pitch
-   (``MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW`` (1000) for PX4, ``MAV_CMD_DO_MOUNT_CONTROL`` (205) for
-   ArduPilot) *before* the waypoint, so that the gimbal turns during the leg;
-   ``MAV_CMD_NAV_WAYPOINT`` with the hold time (gimbal settle + hover) in param1 and the compass
-   heading in param4; ``MAV_CMD_IMAGE_START_CAPTURE`` (2000) for exactly one photo, its
-   sequence number in param4 counting from 1;
-4. the climb point again (so that the return leg flown is the one checked), then
-   ``MAV_CMD_NAV_RETURN_TO_LAUNCH`` (20) or ``MAV_CMD_NAV_LAND`` (21) at home.
+1. the gimbal command for the view's pitch, right after the previous navigation command, so
+   that the gimbal turns during the leg and is there on arrival: PX4
+   ``MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW`` (1000) with pitch and yaw locked to the earth frame
+   (``GIMBAL_MANAGER_FLAGS`` ROLL_LOCK | PITCH_LOCK | YAW_LOCK | YAW_IN_EARTH_FRAME; yaw = the
+   view's compass heading in (-180, 180], PX4's yaw lock being the earth frame); ArduPilot
+   ``MAV_CMD_DO_MOUNT_CONTROL`` (205, pitch against the horizon, yaw 0 = the nose);
+2. ArduPilot only: ``MAV_CMD_CONDITION_YAW`` (115) to the compass heading (absolute, shortest
+   way, default rate): ArduCopter ignores a waypoint's heading field and faces by
+   ``WP_YAW_BEHAVIOR``, so the heading is commanded during the leg (each waypoint resets the yaw
+   mode, and this command follows it);
+3. ``MAV_CMD_NAV_WAYPOINT`` (16) at the view with the heading in param4 (PX4 flies it) and a
+   hold of the gimbal settle time (:func:`view_hold_s`) in param1;
+4. the photo, when the hold ends: ``MAV_CMD_IMAGE_START_CAPTURE`` (2000) for exactly one image,
+   its sequence number in param4 counting from 1 (PX4; ArduPilot 4.4 and later), or
+   ``MAV_CMD_DO_DIGICAM_CONTROL`` (203, shoot) for ArduPilot before 4.4;
+5. ``MAV_CMD_NAV_DELAY`` (93) of the hover per photo (:func:`capture_wait_s`): the capture
+   command does not wait for the shutter, so without this navigation command the next view's
+   gimbal command would run at once and slew the camera during the exposure.
+
+Around the views: ``MAV_CMD_NAV_TAKEOFF`` (22) at home up to the climb point's altitude (facing
+the first view), ``MAV_CMD_DO_CHANGE_SPEED`` (178, ground speed = the cruise speed the flight
+time assumes), the climb point as a waypoint; at the end the climb point again (so that the
+return leg flown is the one checked), then ``MAV_CMD_NAV_RETURN_TO_LAUNCH`` (20) or
+``MAV_CMD_NAV_LAND`` (21) at home.
 
 Altitudes: frame 3 (``MAV_FRAME_GLOBAL_RELATIVE_ALT``, metres above home) in the relative mode,
 frame 0 (``MAV_FRAME_GLOBAL``, metres above mean sea level) in the AMSL mode; the ``.plan`` also
 gives QGC's ``AltitudeMode`` (1 relative, 2 absolute) per item and ``globalPlanAltitudeMode``.
-Commands without a position use frame 2 (``MAV_FRAME_MISSION``). NaN parameters ("not set") are
-``null`` in the ``.plan``, as QGroundControl writes them, and ``nan`` in the text file.
+Commands without a position use frame 2 (``MAV_FRAME_MISSION``). Every parameter is a finite
+number: the text format defines no NaN, and where MAVLink's "NaN = default" was used before, a
+number with the same effect is written (rates 0 = no feed-forward; take-off and landing yaw =
+the neighbouring view's heading).
 
-The gimbal manager command locks roll and pitch to the horizon (flags 3) and leaves yaw
-following the vehicle (param2 = 0), so the vehicle's heading aims the camera.
+The numbers of commands, frames and flags are those of MAVLink's ``common.xml``; the tests
+check each against pymavlink's generated enums.
 """
 
 from __future__ import annotations
@@ -28,26 +47,80 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
+from enum import IntEnum, IntFlag
 
 from nbvplan.errors import InputError
-from nbvplan.io.missions.common import Mission
+from nbvplan.flight import FlightConfig
+from nbvplan.io.missions.common import Mission, MissionWaypoint, signed_heading_deg
 
 AUTOPILOTS = ("px4", "ardupilot")
 FIRMWARE_TYPE = {"px4": 12, "ardupilot": 3}
 """QGroundControl's ``firmwareType``: MAV_AUTOPILOT_PX4 = 12, MAV_AUTOPILOT_ARDUPILOTMEGA = 3."""
 FINISH_ACTIONS = ("rtl", "land")
+PHOTO_COMMANDS = ("image-start-capture", "digicam-control")
+"""How a view's photo is taken: ``MAV_CMD_IMAGE_START_CAPTURE`` (PX4; ArduPilot 4.4 and later)
+or ``MAV_CMD_DO_DIGICAM_CONTROL`` (ArduPilot before 4.4, and PX4's camera trigger)."""
 
-NAV_WAYPOINT, NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF = 16, 20, 21, 22
-DO_CHANGE_SPEED, DO_MOUNT_CONTROL = 178, 205
-DO_GIMBAL_MANAGER_PITCHYAW, IMAGE_START_CAPTURE = 1000, 2000
-FRAME_GLOBAL, FRAME_MISSION, FRAME_GLOBAL_RELATIVE_ALT = 0, 2, 3
+
+class MavCmd(IntEnum):
+    """The ``MAV_CMD`` values the missions use (MAVLink ``common.xml``)."""
+
+    NAV_WAYPOINT = 16
+    NAV_RETURN_TO_LAUNCH = 20
+    NAV_LAND = 21
+    NAV_TAKEOFF = 22
+    NAV_DELAY = 93
+    CONDITION_YAW = 115
+    DO_CHANGE_SPEED = 178
+    DO_DIGICAM_CONTROL = 203
+    DO_MOUNT_CONTROL = 205
+    DO_GIMBAL_MANAGER_PITCHYAW = 1000
+    IMAGE_START_CAPTURE = 2000
+
+
+NAV_COMMANDS = frozenset({MavCmd.NAV_WAYPOINT, MavCmd.NAV_RETURN_TO_LAUNCH, MavCmd.NAV_LAND,
+                          MavCmd.NAV_TAKEOFF, MavCmd.NAV_DELAY})
+"""The navigation commands among them: the ones the do-commands after them wait for."""
+
+
+class MavFrame(IntEnum):
+    """The ``MAV_FRAME`` values the missions use."""
+
+    GLOBAL = 0
+    MISSION = 2
+    GLOBAL_RELATIVE_ALT = 3
+
+
+class GimbalManagerFlags(IntFlag):
+    """MAVLink's ``GIMBAL_MANAGER_FLAGS``."""
+
+    RETRACT = 1
+    NEUTRAL = 2
+    ROLL_LOCK = 4
+    PITCH_LOCK = 8
+    YAW_LOCK = 16
+    YAW_IN_VEHICLE_FRAME = 32
+    YAW_IN_EARTH_FRAME = 64
+
+
+GIMBAL_FLAGS = (GimbalManagerFlags.ROLL_LOCK | GimbalManagerFlags.PITCH_LOCK
+                | GimbalManagerFlags.YAW_LOCK | GimbalManagerFlags.YAW_IN_EARTH_FRAME)
+"""The view's pitch against the horizon and its heading against north. PX4 reads the earth
+frame for yaw from YAW_LOCK (its gimbal manager ignores the newer frame flags); YAW_IN_EARTH_FRAME
+says the same to implementations of the newer definition."""
+
+MOUNT_MODE_MAVLINK_TARGETING = 2
+"""``MAV_MOUNT_MODE_MAVLINK_TARGETING``: DO_MOUNT_CONTROL's param7."""
+SPEED_TYPE_GROUND = 1
+"""DO_CHANGE_SPEED's param1: ground speed."""
 VEHICLE_TYPE_QUADROTOR = 2
 
-_GIMBAL_LOCK_ROLL_AND_PITCH = 1 | 2
-"""GIMBAL_MANAGER_FLAGS_ROLL_LOCK | GIMBAL_MANAGER_FLAGS_PITCH_LOCK: angles against the horizon."""
-_MOUNT_MODE_MAVLINK_TARGETING = 2
-_SPEED_TYPE_GROUND = 1
-_NAN = math.nan
+MIN_VIEW_HOLD_S = 1.0
+"""Shortest hold at a view before its photo: with a hold of 0 ArduCopter may pass through the
+waypoint without stopping, and the drone needs a moment to stop swaying after braking."""
+MIN_CAPTURE_WAIT_S = 1.0
+"""Shortest wait after the capture command before anything moves the gimbal or the drone: the
+command returns before the exposure ends."""
 
 
 @dataclass(frozen=True)
@@ -60,70 +133,122 @@ class MissionItem:
 
     @property
     def has_position(self) -> bool:
-        return self.frame != FRAME_MISSION
+        return self.frame != MavFrame.MISSION
 
 
-def mission_items(mission: Mission, autopilot: str = "px4",
-                  finish: str = "rtl") -> list[MissionItem]:
+def view_hold_s(flight: FlightConfig, autopilot: str) -> float:
+    """Seconds a view's NAV_WAYPOINT holds before its photo: the gimbal settle time, at least
+    :data:`MIN_VIEW_HOLD_S`; whole seconds, rounded up, for ArduPilot, which stores a waypoint's
+    hold as an integer number of seconds (it would cut 1.5 s to 1 s)."""
+    hold = max(flight.gimbal_settle_s, MIN_VIEW_HOLD_S)
+    return float(math.ceil(hold)) if autopilot == "ardupilot" else float(hold)
+
+
+def capture_wait_s(flight: FlightConfig) -> float:
+    """Seconds of the NAV_DELAY after a view's photo: the hover per photo, at least
+    :data:`MIN_CAPTURE_WAIT_S` (NAV_DELAY's param1 is a float on both autopilots)."""
+    return float(max(flight.hover_per_photo_s, MIN_CAPTURE_WAIT_S))
+
+
+def mission_items(mission: Mission, autopilot: str = "px4", finish: str = "rtl",
+                  photo_command: str = "image-start-capture") -> list[MissionItem]:
     """The items after home, in order (see the module docstring).
 
     Raises
     ------
     InputError
-        An unknown ``autopilot`` or ``finish``.
+        An unknown ``autopilot``, ``finish`` or ``photo_command``.
     """
-    if autopilot not in AUTOPILOTS:
-        raise InputError("", "autopilot", f"must be one of {', '.join(AUTOPILOTS)}; "
-                         f"got {autopilot!r}")
-    if finish not in FINISH_ACTIONS:
-        raise InputError("", "finish", f"must be one of {', '.join(FINISH_ACTIONS)}; "
-                         f"got {finish!r}")
-    frame = FRAME_GLOBAL_RELATIVE_ALT if mission.altitude == "relative" else FRAME_GLOBAL
+    for name, value, choices in (("autopilot", autopilot, AUTOPILOTS),
+                                 ("finish", finish, FINISH_ACTIONS),
+                                 ("photo_command", photo_command, PHOTO_COMMANDS)):
+        if value not in choices:
+            raise InputError("", name, f"must be one of {', '.join(choices)}; got {value!r}")
+    frame = (MavFrame.GLOBAL_RELATIVE_ALT if mission.altitude == "relative"
+             else MavFrame.GLOBAL)
     flight = mission.flight
+    first, last = mission.waypoints[0], mission.waypoints[-1]
     items = [
-        MissionItem(NAV_TAKEOFF, frame, (0.0, 0.0, 0.0, _NAN, mission.home_lat_deg,
-                                         mission.home_lon_deg, mission.takeoff_altitude_m)),
-        MissionItem(DO_CHANGE_SPEED, FRAME_MISSION,
-                    (_SPEED_TYPE_GROUND, flight.cruise_speed_m_s, -1.0, 0.0, 0.0, 0.0, 0.0)),
+        MissionItem(MavCmd.NAV_TAKEOFF, frame, (0.0, 0.0, 0.0, first.heading_deg,
+                                                mission.home_lat_deg, mission.home_lon_deg,
+                                                mission.takeoff_altitude_m)),
+        MissionItem(MavCmd.DO_CHANGE_SPEED, MavFrame.MISSION,
+                    (SPEED_TYPE_GROUND, flight.cruise_speed_m_s, -1.0, 0.0, 0.0, 0.0, 0.0)),
     ]
     photo = 0
-    hold_s = flight.gimbal_settle_s + flight.hover_per_photo_s
+    hold_s, wait_s = view_hold_s(flight, autopilot), capture_wait_s(flight)
     for waypoint in mission.waypoints:
-        if waypoint.takes_photo:
-            items.append(_gimbal_item(waypoint.pitch_deg, autopilot))
-        items.append(MissionItem(NAV_WAYPOINT, frame, (
-            hold_s if waypoint.takes_photo else 0.0, 0.0, 0.0, waypoint.heading_deg,
-            waypoint.lat_deg, waypoint.lon_deg, waypoint.altitude_m)))
-        if waypoint.takes_photo:
-            photo += 1
-            items.append(MissionItem(IMAGE_START_CAPTURE, FRAME_MISSION,
-                                     (0.0, 0.0, 1.0, float(photo), 0.0, 0.0, 0.0)))
+        if not waypoint.takes_photo:
+            items.append(_waypoint_item(waypoint, frame, 0.0))
+            continue
+        photo += 1
+        items.append(_gimbal_item(waypoint, autopilot))
+        if autopilot == "ardupilot":
+            # Absolute heading (param4 0), the shortest way (param3 0), the default rate.
+            items.append(MissionItem(MavCmd.CONDITION_YAW, MavFrame.MISSION,
+                                     (waypoint.heading_deg, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)))
+        items.append(_waypoint_item(waypoint, frame, hold_s))
+        items.append(_photo_item(photo, photo_command))
+        # Seconds in param1; params 2-4 = -1: no time of day.
+        items.append(MissionItem(MavCmd.NAV_DELAY, MavFrame.MISSION,
+                                 (wait_s, -1.0, -1.0, -1.0, 0.0, 0.0, 0.0)))
     if finish == "rtl":
-        items.append(MissionItem(NAV_RETURN_TO_LAUNCH, FRAME_MISSION, (0.0,) * 7))
+        items.append(MissionItem(MavCmd.NAV_RETURN_TO_LAUNCH, MavFrame.MISSION, (0.0,) * 7))
     else:
-        items.append(MissionItem(NAV_LAND, frame, (0.0, 0.0, 0.0, _NAN, mission.home_lat_deg,
-                                                   mission.home_lon_deg,
-                                                   mission.home_altitude_m)))
+        items.append(MissionItem(MavCmd.NAV_LAND, frame, (0.0, 0.0, 0.0, last.heading_deg,
+                                                          mission.home_lat_deg,
+                                                          mission.home_lon_deg,
+                                                          mission.home_altitude_m)))
     return items
 
 
-def _gimbal_item(pitch_deg: float, autopilot: str) -> MissionItem:
+def _waypoint_item(waypoint: MissionWaypoint, frame: int, hold_s: float) -> MissionItem:
+    # param2/param3 0: the autopilot's acceptance radius, no pass-by.
+    return MissionItem(MavCmd.NAV_WAYPOINT, frame, (hold_s, 0.0, 0.0, waypoint.heading_deg,
+                                                    waypoint.lat_deg, waypoint.lon_deg,
+                                                    waypoint.altitude_m))
+
+
+def _gimbal_item(waypoint: MissionWaypoint, autopilot: str) -> MissionItem:
     if autopilot == "px4":
-        return MissionItem(DO_GIMBAL_MANAGER_PITCHYAW, FRAME_MISSION,
-                           (pitch_deg, 0.0, _NAN, _NAN, float(_GIMBAL_LOCK_ROLL_AND_PITCH),
-                            0.0, 0.0))
-    return MissionItem(DO_MOUNT_CONTROL, FRAME_MISSION,
-                       (pitch_deg, 0.0, 0.0, 0.0, 0.0, 0.0, float(_MOUNT_MODE_MAVLINK_TARGETING)))
+        # Pitch, yaw, pitch rate, yaw rate (0: no feed-forward), flags, reserved, gimbal device
+        # (0: all).
+        return MissionItem(MavCmd.DO_GIMBAL_MANAGER_PITCHYAW, MavFrame.MISSION,
+                           (waypoint.pitch_deg, signed_heading_deg(waypoint.heading_deg), 0.0,
+                            0.0, float(GIMBAL_FLAGS), 0.0, 0.0))
+    # Pitch, roll, yaw (0: the nose, which CONDITION_YAW turns), three reserved, mount mode.
+    return MissionItem(MavCmd.DO_MOUNT_CONTROL, MavFrame.MISSION,
+                       (waypoint.pitch_deg, 0.0, 0.0, 0.0, 0.0, 0.0,
+                        float(MOUNT_MODE_MAVLINK_TARGETING)))
 
 
-def qgc_plan_json(mission: Mission, autopilot: str = "px4", finish: str = "rtl") -> str:
+def _photo_item(sequence: int, photo_command: str) -> MissionItem:
+    if photo_command == "digicam-control":
+        # Session, zoom absolute, zoom relative, focus, shoot (1), command id, shot id.
+        return MissionItem(MavCmd.DO_DIGICAM_CONTROL, MavFrame.MISSION,
+                           (0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0))
+    # Camera (0: all), interval (0), one image, its sequence number (from 1, so that a repeated
+    # command is not a second photo).
+    return MissionItem(MavCmd.IMAGE_START_CAPTURE, MavFrame.MISSION,
+                       (0.0, 0.0, 1.0, float(sequence), 0.0, 0.0, 0.0))
+
+
+def _checked(items: list[MissionItem]) -> list[MissionItem]:
+    for item in items:
+        if not all(math.isfinite(p) for p in item.params):
+            raise ValueError(f"mission item {item} has a parameter that is not a finite number")
+    return items
+
+
+def qgc_plan_json(mission: Mission, autopilot: str = "px4", finish: str = "rtl",
+                  photo_command: str = "image-start-capture") -> str:
     """The mission as a QGroundControl ``.plan`` file (JSON text)."""
     relative = mission.altitude == "relative"
     items = []
-    for jump_id, item in enumerate(mission_items(mission, autopilot, finish), start=1):
-        entry = {"type": "SimpleItem", "autoContinue": True, "command": item.command,
-                 "doJumpId": jump_id, "frame": item.frame,
-                 "params": [None if math.isnan(p) else p for p in item.params]}
+    for jump_id, item in enumerate(
+            _checked(mission_items(mission, autopilot, finish, photo_command)), start=1):
+        entry = {"type": "SimpleItem", "autoContinue": True, "command": int(item.command),
+                 "doJumpId": jump_id, "frame": int(item.frame), "params": list(item.params)}
         if item.has_position:
             entry.update({"Altitude": item.params[6], "AltitudeMode": 1 if relative else 2,
                           "AMSLAltAboveTerrain": None})
@@ -150,15 +275,22 @@ def qgc_plan_json(mission: Mission, autopilot: str = "px4", finish: str = "rtl")
     return json.dumps(document, indent=2, allow_nan=False) + "\n"
 
 
-def wpl_text(mission: Mission, autopilot: str = "px4", finish: str = "rtl") -> str:
-    """The mission as a ``QGC WPL 110`` text file: tab-separated, row 0 = home (AMSL)."""
-    home = MissionItem(NAV_WAYPOINT, FRAME_GLOBAL, (0.0, 0.0, 0.0, 0.0, mission.home_lat_deg,
-                                                    mission.home_lon_deg, mission.home_height_m))
+def wpl_text(mission: Mission, autopilot: str = "px4", finish: str = "rtl",
+             photo_command: str = "image-start-capture") -> str:
+    """The mission as a ``QGC WPL 110`` text file: tab-separated, row 0 = home (AMSL).
+
+    Columns: index, current (1 for home), frame, command, param1..param4, latitude, longitude,
+    altitude, autocontinue; every number finite.
+    """
+    home = MissionItem(MavCmd.NAV_WAYPOINT, MavFrame.GLOBAL,
+                       (0.0, 0.0, 0.0, 0.0, mission.home_lat_deg, mission.home_lon_deg,
+                        mission.home_height_m))
     lines = ["QGC WPL 110"]
-    for index, item in enumerate([home, *mission_items(mission, autopilot, finish)]):
+    items = _checked([home, *mission_items(mission, autopilot, finish, photo_command)])
+    for index, item in enumerate(items):
         current = 1 if index == 0 else 0
-        # repr: the shortest text that reads back to the same float ("nan" for not set).
-        fields = [str(index), str(current), str(item.frame), str(item.command),
+        # repr: the shortest text that reads back to the same float.
+        fields = [str(index), str(current), str(int(item.frame)), str(int(item.command)),
                   *(repr(float(p)) for p in item.params), "1"]
         lines.append("\t".join(fields))
     return "\n".join(lines) + "\n"

@@ -1,0 +1,232 @@
+"""The ``export`` run: a plan as a flyable mission (QGroundControl, MAVLink, DJI, Litchi, maps).
+
+The run orders the planned views into a short route (:mod:`nbvplan.flight`), checks it
+against the mesh when one is given, tells its listener the safety findings, and writes the
+mission atomically (:mod:`nbvplan.io.missions`). All input is checked before the route is
+computed.
+
+The take-off point (home). Every height of a mission counts from it, so it must be where the
+drone really takes off (:func:`takeoff_point`): ``--home X,Y,Z`` (on the mesh when ``--mesh`` is
+given; ``--home X,Y`` takes Z from the mesh), else with ``--mesh`` the ground below the first
+initial camera, else the ground below the first initial camera that knows its height above
+take-off (a DJI photo's RelativeAltitude); a home taken so is returned with how it was
+found. Without any of these the export is refused: the local frame's z = 0 is not the ground
+(for cameras read from DJI photos it is the first photo's height in the air; in an
+OpenDroneMap grid it is height 0 of the grid). A waypoint below take-off height is refused as
+well.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from nbvplan.checks import check_choice, check_integer
+from nbvplan.errors import InputError
+from nbvplan.flight import FlightConfig, Route, SafetyConfig, plan_route, surface_heights_m
+from nbvplan.io.atomic import ensure_writable_dir
+from nbvplan.io.cameras import CameraRecord, GeoOrigin, read_camera_file
+from nbvplan.io.mesh import load_scene
+from nbvplan.io.missions import (
+    ALTITUDE_MODES,
+    ALTITUDES_BY_FORMAT,
+    AUTOPILOTS,
+    DRONES,
+    FORMATS,
+    PHOTO_COMMANDS,
+    Mission,
+    build_mission,
+    write_mission,
+)
+from nbvplan.scene import Scene
+
+
+@dataclass(frozen=True)
+class ExportOptions:
+    """What ``export`` writes and how the drone flies; the defaults are the command line's."""
+
+    fmt: str = "qgc"
+    """One of :data:`~nbvplan.io.missions.FORMATS`."""
+    autopilot: str = "px4"
+    """One of :data:`~nbvplan.io.missions.AUTOPILOTS` (qgc and wpl)."""
+    photo_command: str = "image-start-capture"
+    """One of :data:`~nbvplan.io.missions.PHOTO_COMMANDS` (qgc and wpl)."""
+    drone: str = "m3e"
+    """One of :data:`~nbvplan.io.missions.DRONES` (wpml)."""
+    altitude: str = "relative"
+    """One of :data:`~nbvplan.io.missions.ALTITUDE_MODES`."""
+    home_m: tuple[float, ...] | None = None
+    """Take-off point (x, y, z), or (x, y) on the mesh; None: found as :func:`takeoff_point`
+    says."""
+    origin: GeoOrigin | None = None
+    """The local frame's origin, for a plan that has none."""
+    flight: FlightConfig = field(default_factory=FlightConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    seed: int = 0
+    """Seed of the route search's random restarts."""
+
+    def __post_init__(self) -> None:
+        check_choice("format", self.fmt, FORMATS)
+        check_choice("autopilot", self.autopilot, AUTOPILOTS)
+        check_choice("photo_command", self.photo_command, PHOTO_COMMANDS)
+        check_choice("drone", self.drone, tuple(DRONES))
+        check_choice("altitude", self.altitude, ALTITUDE_MODES)
+        check_integer("seed", self.seed, 0)
+        if self.altitude not in ALTITUDES_BY_FORMAT[self.fmt]:
+            raise InputError("", "altitude", f"{self.fmt} missions take relative altitudes only")
+
+
+@dataclass(frozen=True, eq=False)
+class ExportRun:
+    """What an export computed and wrote."""
+
+    route: Route
+    mission: Mission
+    home_w: np.ndarray
+    """(3,) float64, metres: the take-off point."""
+    home_found: str | None
+    """How the take-off point was found, when it was not given in full."""
+    notes: tuple[str, ...]
+    """What the pilot must know or set for this format and firmware."""
+    ignored_origin: bool
+    """An origin was given, but the plan has its own."""
+    out: Path
+
+
+def run_export(plan: Path, out: Path, options: ExportOptions, mesh: Path | None = None,
+               on_route: Callable[[Route], None] | None = None) -> ExportRun:
+    """Fly the planned cameras of ``plan`` as a mission in ``out``; ``on_route(route)`` is
+    called once the route is checked, before an unsafe one is refused."""
+    if options.home_m is not None and len(options.home_m) == 2 and mesh is None:
+        raise InputError("--home", "", "X,Y alone takes Z from the mesh: give --mesh, or X,Y,Z")
+    if out.is_dir():
+        raise InputError(str(out), "--out", "is a folder; give a file name")
+    ensure_writable_dir(out.parent)
+    camera_file = read_camera_file(plan)
+    planned = sorted((r for r in camera_file.cameras if r.role == "planned"),
+                     key=lambda r: r.step)
+    if not planned:
+        raise InputError(str(plan), "cameras", 'has no planned camera (role "planned")')
+    geo = camera_file.origin or options.origin
+    if geo is None:
+        raise InputError(str(plan), "origin", "missing; the plan has no origin: give "
+                         "--origin LAT,LON,ALT")
+    ignored_origin = camera_file.origin is not None and options.origin not in (
+        None, camera_file.origin)
+    scene = load_scene(mesh) if mesh is not None else None
+    home_w, home_found = takeoff_point(options.home_m, scene, camera_file.cameras)
+    route = plan_route([r.camera.name for r in planned],
+                       [r.camera.position_m for r in planned], view_values(planned),
+                       np.random.default_rng(options.seed), home_w, options.flight, scene,
+                       options.safety)
+    if on_route is not None:
+        on_route(route)
+    if route.unresolved:
+        raise InputError("--home", "", "the flight is not safe (see above); nothing written")
+    if not route.order:
+        raise InputError(str(plan), "cameras", "no view is left to fly (every one dropped)")
+    try:
+        mission = build_mission([r.camera for r in planned], [r.step for r in planned], route,
+                                geo, options.altitude, scene, name=f"nbvplan {plan.stem}")
+    except InputError as error:
+        if error.field != "route":
+            raise
+        raise InputError("--home", "", error.message) from None
+    write_mission(out, mission, options.fmt, options.autopilot, options.drone,
+                  options.photo_command)
+    notes = flight_notes(mission, options.fmt, options.autopilot, options.photo_command)
+    return ExportRun(route, mission, home_w, home_found, tuple(notes), ignored_origin, out)
+
+
+def takeoff_point(home: tuple[float, ...] | None, scene: Scene | None,
+                  records: Sequence[CameraRecord]) -> tuple[np.ndarray, str | None]:
+    """The take-off point, (3,) float64 metres in the local frame (see the module docstring).
+
+    ``home``: ``--home`` parsed (3 numbers, or x, y with a scene) or None; ``records``: the
+    plan's camera records. Returns the point and, for a home taken from the mesh or a camera,
+    how it was found (None for a home given in full); whether a given home lies on the mesh
+    is :func:`nbvplan.flight.plan_route`'s check.
+
+    Raises
+    ------
+    InputError
+        ``--home``: no take-off point can be told.
+    """
+    if home is not None and len(home) == 3:
+        return np.array(home, dtype=np.float64), None
+    if home is not None:
+        surfaces = surface_heights_m(scene, home)
+        if not len(surfaces):
+            raise InputError("--home", "", f"({home[0]:g}, {home[1]:g}) is outside the mesh: "
+                             "give a take-off point on it")
+        point = np.array([home[0], home[1], _mm(surfaces[-1])])
+        return point, (f"the mesh's lowest surface at --home {home[0]:g},{home[1]:g}")
+    initial = [r for r in records if r.role == "initial"]
+    if scene is not None:
+        if not initial:
+            raise InputError("--home", "", "missing, and the plan has no initial camera to take "
+                             "off below: give --home X,Y,Z (or X,Y) on the mesh")
+        camera = initial[0].camera
+        surfaces = surface_heights_m(scene, camera.position_m[:2])
+        if not len(surfaces):
+            raise InputError("--home", "", f"missing, and the first initial camera "
+                             f"{camera.name} is outside the mesh: give --home X,Y,Z on the mesh")
+        point = np.array([*camera.position_m[:2], _mm(surfaces[-1])])
+        return point, (f"the mesh's lowest surface below the first initial camera "
+                         f"{camera.name}")
+    for record in initial:
+        above = record.extra.get("relative_altitude_m")
+        if isinstance(above, int | float) and not isinstance(above, bool) \
+                and np.isfinite(above):
+            camera = record.camera
+            point = np.array([*camera.position_m[:2], camera.position_m[2] - float(above)])
+            return point, (f"below the first initial camera with a height above take-off, "
+                           f"{camera.name} ({float(above):g} m above it)")
+    raise InputError("--home", "", "missing: every height of the mission counts from the "
+                     "take-off point, and the local frame's z = 0 need not be the ground; give "
+                     "--home X,Y,Z, or --mesh to take off from the ground below the first "
+                     "initial camera")
+
+
+def _mm(height_m: float) -> float:
+    """A mesh height to millimetres, without a negative zero: the ray engine's float32 puts
+    a surface at z = 0 a hair below it."""
+    return round(float(height_m), 3) + 0.0
+
+
+def flight_notes(mission, fmt: str, autopilot: str, photo_command: str) -> list[str]:
+    """What the pilot must know or set for this format and firmware (see the README)."""
+    from nbvplan.io.missions.litchi import HEADING_NOTE
+
+    if fmt in ("kml", "geojson"):
+        return []
+    notes = []
+    if mission.altitude == "relative":
+        # The aircraft counts heights from where it actually takes off.
+        notes.append(f"heights are metres above the take-off point: launch at home "
+                     f"({mission.home_lat_deg:.7f}, {mission.home_lon_deg:.7f}), else every "
+                     "height shifts by the difference in ground height")
+    if fmt == "litchi":
+        notes.append(HEADING_NOTE)
+    elif fmt in ("qgc", "wpl") and autopilot == "px4":
+        notes.append("PX4 turns the gimbal for DO_GIMBAL_MANAGER_PITCHYAW only with its "
+                     "MAVLink gimbal v2 input enabled (MNT_MODE_IN)")
+    elif fmt in ("qgc", "wpl"):
+        notes.append("ArduPilot: headings are flown by CONDITION_YAW during each leg; the "
+                     "gimbal pitch by DO_MOUNT_CONTROL needs a mount set up (MNT1_TYPE)")
+        if photo_command == "image-start-capture":
+            notes.append("ArduPilot runs IMAGE_START_CAPTURE from 4.4 on; for older firmware "
+                         "export with --photo-command digicam-control")
+    return notes
+
+
+def view_values(planned) -> np.ndarray:
+    """What each view is worth: its newly seen vertex count where every view has one, else its
+    fitness (a count is comparable across views; fitness is what the planner maximised)."""
+    counts = [r.extra.get("n_newly_seen") for r in planned]
+    if all(isinstance(c, int | float) and not isinstance(c, bool) for c in counts):
+        return np.array(counts, dtype=np.float64)
+    return np.array([r.fitness for r in planned], dtype=np.float64)
