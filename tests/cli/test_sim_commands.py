@@ -26,10 +26,17 @@ def forest_dir(tmp_path_factory):
 
 def test_forest_writes_scene_targets_cameras_and_pictures(forest_dir):
     names = sorted(p.name for p in forest_dir.iterdir())
-    assert names == ["cameras.json", "oblique.png", "scene.ply", "targets.json", "targets.ply",
-                     "top.png"]
+    assert names == ["cameras.json", "oblique.png", "reconstruction.ply", "scene.ply",
+                     "targets.json", "targets.ply", "top.png"]
     scene = load_scene(forest_dir / "scene.ply")
     assert set(np.unique(scene.face_labels)) == {1, 2, 3}  # no target faces in the scene
+    # What photogrammetry of the nadir photos recovers: a surface without labels, over the
+    # ground and under the canopy's top.
+    reconstruction = load_scene(forest_dir / "reconstruction.ply")
+    assert reconstruction.face_labels is None
+    low, high = scene.bounds_m
+    assert reconstruction.bounds_m[0, 2] >= low[2] - 1e-6
+    assert reconstruction.bounds_m[1, 2] <= high[2] + 1e-6
     targets = json.loads((forest_dir / "targets.json").read_text())
     assert len(targets["targets"]) == 12 and targets["seed"] == 2
     assert set(np.unique(load_scene(forest_dir / "targets.ply").face_labels)) == {4}
@@ -42,7 +49,7 @@ def test_forest_writes_scene_targets_cameras_and_pictures(forest_dir):
 def test_forest_is_deterministic(tmp_path, forest_dir):
     result = run("forest", "--seed", 2, "--targets", 12, "--out", tmp_path)
     assert result.exit_code == 0
-    for name in ("scene.ply", "targets.json", "cameras.json"):
+    for name in ("scene.ply", "targets.json", "cameras.json", "reconstruction.ply"):
         assert (tmp_path / name).read_bytes() == (forest_dir / name).read_bytes()
 
 

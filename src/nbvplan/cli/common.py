@@ -29,6 +29,7 @@ from nbvplan.checks import check_integer
 from nbvplan.errors import InputError
 from nbvplan.fitness import FITNESS_KINDS
 from nbvplan.planner import ROI_KINDS
+from nbvplan.runs.inputs import CANOPY_KINDS, SceneModel
 
 console = Console(stderr=True)
 out_console = Console()
@@ -37,6 +38,7 @@ out_console = Console()
 # The choices are the core's: one list of fitness kinds and of regions of interest.
 Fitness = StrEnum("Fitness", {kind: kind for kind in FITNESS_KINDS})
 Roi = StrEnum("Roi", {kind: kind for kind in ROI_KINDS})
+Canopy = StrEnum("Canopy", {kind: kind for kind in CANOPY_KINDS})
 
 
 def option_name(field: str, renames: Mapping[str, str] | None = None) -> str:
@@ -232,5 +234,22 @@ CameraModelOption = Annotated[str | None, typer.Option(
     "--camera-model", help="WIDTH_PX,HEIGHT_PX,HFOV_DEG of the camera, for pose CSVs "
     "(name,x,y,z,pitch_deg,yaw_deg; they have none), photos without a focal length and NeRF "
     "frames without intrinsics.")]
+GroundOption = Annotated[str, typer.Option(
+    "--ground", help="The ground under the mesh, which the fitness of --roi ground sums over "
+    "while the mesh occludes: none (the mesh's own), auto (estimated from the mesh: lowest "
+    "surface seen through gaps, interpolated under the crowns), or a DTM GeoTIFF (in the mesh "
+    "frame; beside an OpenDroneMap mesh in its UTM zone) or a ground mesh.")]
+CanopyOption = Annotated[Canopy, typer.Option(
+    "--canopy", help="mesh: the canopy as the mesh has it; slab: a 2.5D photogrammetry "
+    "canopy read as a slab over open space between the trunks (walls of gaps dropped; needs "
+    "--ground).")]
+
+
+def scene_model(ground: str, canopy: Canopy) -> SceneModel:
+    """The scene model of --ground and --canopy."""
+    with option_errors():
+        return SceneModel(ground=ground, canopy=canopy.value)
+
+
 ThreadsOption = Annotated[int | None, typer.Option("--threads", help="Threads (default: all "
                                                                       "cores).")]

@@ -19,8 +19,11 @@ from nbvplan.cli.app import app
 from nbvplan.cli.common import (
     CameraModelOption,
     CamerasOption,
+    Canopy,
+    CanopyOption,
     ExactOption,
     Fitness,
+    GroundOption,
     LazyProgress,
     MeshArgument,
     OriginOption,
@@ -34,6 +37,7 @@ from nbvplan.cli.common import (
     option_errors,
     out_console,
     parse_numbers,
+    scene_model,
     summary_table,
     warnings_as_lines,
 )
@@ -103,6 +107,8 @@ def plan(
                            ] = EVOLUTION_DEFAULTS.generations,
     roi: Annotated[Roi, typer.Option("--roi", help="Vertices the fitness counts: all, or "
                                      "ground (where people lie).")] = Roi[PLAN_DEFAULTS.roi],
+    ground: GroundOption = PLAN_DEFAULTS.model.ground,
+    canopy: CanopyOption = Canopy[PLAN_DEFAULTS.model.canopy],
     threads: ThreadsOption = None,
     exact: ExactOption = False,
     resume: ResumeOption = False,
@@ -123,7 +129,8 @@ def plan(
             views=views, fitness=fitness.value, area_m=parse_numbers(area, 4, "--area"),
             margin_m=margin, z_range_m=parse_numbers(z_range, 2, "--z-range"),
             pitch_range_deg=parse_numbers(pitch_range, 2, "--pitch-range"), roi=roi.value,
-            evolution=evolution, exact=exact, n_threads=threads, seed=seed)
+            model=scene_model(ground, canopy), evolution=evolution, exact=exact,
+            n_threads=threads, seed=seed)
     source = camera_source(cameras, camera_model, origin)
     with LazyProgress() as progress, warnings_as_lines():
         run = run_plan(mesh, source, options, out, resume,
@@ -154,6 +161,8 @@ def select(
                                              "= J_d.")] = Fitness[SELECT_DEFAULTS.fitness],
     roi: Annotated[Roi, typer.Option("--roi", help="Vertices the fitness counts.")
                    ] = Roi[SELECT_DEFAULTS.roi],
+    ground: GroundOption = SELECT_DEFAULTS.model.ground,
+    canopy: CanopyOption = Canopy[SELECT_DEFAULTS.model.canopy],
     threads: ThreadsOption = None,
     resume: ResumeOption = False,
     seed: Annotated[int, typer.Option("--seed", help="Unused by brute force; accepted for "
@@ -170,7 +179,7 @@ def select(
     with option_errors():
         check_integer("seed", seed, 0)
         options = SelectOptions(views=views, fitness=fitness.value, roi=roi.value,
-                                n_threads=threads)
+                                model=scene_model(ground, canopy), n_threads=threads)
     placed = camera_source(cameras, camera_model, origin)
     pool = camera_source(candidates, camera_model, origin)
     with LazyProgress() as progress, warnings_as_lines():
@@ -194,11 +203,14 @@ def coverage(
     out: Annotated[Path, typer.Option("--out", help="Output PLY with per-vertex camera "
                                                     "counts.")],
     camera_model: CameraModelOption = None,
+    ground: GroundOption = "none",
+    canopy: CanopyOption = Canopy.mesh,
     threads: ThreadsOption = None,
     seed: Annotated[int, typer.Option("--seed", help="Unused (coverage is "
                                                      "deterministic).")] = 0,
 ) -> None:
-    """Count, per mesh vertex, the cameras that see it; write a coloured PLY.
+    """Count, per mesh vertex, the cameras that see it; write a coloured PLY (with --ground,
+    of the mesh with the ground model under it).
 
     Example: nbvplan coverage scene.ply --cameras plan/plan.json --out coverage.ply
     """
@@ -211,10 +223,11 @@ def coverage(
         check_integer("seed", seed, 0)
         if threads is not None:
             check_integer("n_threads", threads, 1)
+    model = scene_model(ground, canopy)
     if out.suffix.lower() != ".ply":
         raise InputError(str(out), "--out", "coverage is written as a .ply file")
     with warnings_as_lines():
-        inputs = load_planning_inputs(mesh, camera_source(cameras, camera_model))
+        inputs = load_planning_inputs(mesh, camera_source(cameras, camera_model), model)
     scene, camera_file = inputs.scene, inputs.camera_file
     ensure_writable_dir(out.parent)
     counts = view_counts(scene, camera_file.all_cameras(), n_threads=threads)

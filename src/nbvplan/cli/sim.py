@@ -68,14 +68,17 @@ def forest(
 ) -> None:
     """Generate a random forest with hidden targets and its 36 initial nadir cameras.
 
-    Writes scene.ply (no targets), targets.ply, targets.json, cameras.json, top.png and
-    oblique.png. Example: nbvplan forest --seed 1 --out forest1/
+    Writes scene.ply (no targets), targets.ply, targets.json, cameras.json,
+    reconstruction.ply (what photogrammetry of the nadir photos recovers: a 2.5D surface, no
+    labels), top.png and oblique.png. Example: nbvplan forest --seed 1 --out forest1/
     """
     from nbvplan.camera import Camera
     from nbvplan.io.atomic import ensure_writable_dir
     from nbvplan.io.cameras import CameraFile, CameraRecord, write_camera_file
     from nbvplan.io.forest_files import write_forest, write_png
+    from nbvplan.io.mesh import write_ply
     from nbvplan.sim.forest import default_intrinsics, generate_forest, initial_nadir_cameras
+    from nbvplan.sim.reconstruction import reconstruct
     from nbvplan.sim.render import render
 
     with option_errors(FOREST_OPTION_NAMES):
@@ -89,6 +92,8 @@ def forest(
     written = write_forest(out_dir, generated, seed)
     write_camera_file(out_dir / "cameras.json", CameraFile(
         intrinsics=intrinsics, cameras=tuple(CameraRecord(c, "initial") for c in initial)))
+    reconstruction = reconstruct(generated.scene, initial)
+    write_ply(out_dir / "reconstruction.ply", reconstruction.vertices_m, reconstruction.faces)
     x0, y0, x1, y1 = generated.area_m
     centre = ((x0 + x1) / 2, (y0 + y1) / 2)
     top_height = float(generated.scene.bounds_m[1, 2])
@@ -101,8 +106,8 @@ def forest(
         write_png(out_dir / name, render(scene, camera, generated.face_target_ids()).rgb)
     out_console.print(f"forest: {generated.scene.n_faces} faces, {len(generated.trees)} trees, "
                       f"{len(generated.targets)} targets; wrote "
-                      f"{', '.join(p.name for p in written)}, cameras.json, top.png, oblique.png "
-                      f"in {out_dir}")
+                      f"{', '.join(p.name for p in written)}, cameras.json, reconstruction.ply "
+                      f"({len(reconstruction.faces)} faces), top.png, oblique.png in {out_dir}")
 
 
 @app.command("render")

@@ -29,7 +29,7 @@ from nbvplan.planner import (
     default_bounds,
     plan_views,
 )
-from nbvplan.runs.inputs import CameraSource, load_planning_inputs
+from nbvplan.runs.inputs import CameraSource, SceneModel, load_planning_inputs
 from nbvplan.runs.resume import PLAN_NAME, PlanProgress, free_view_names, resume_views
 
 MAX_MARGIN_M = 1e4
@@ -54,7 +54,10 @@ class PlanOptions:
     pitch_range_deg: tuple[float, float] = DEFAULT_PITCH_RANGE_DEG
     """Gimbal pitch range, degrees (-90 = nadir)."""
     roi: str = "all"
-    """One of :data:`~nbvplan.planner.ROI_KINDS`: the vertices the fitness counts."""
+    """One of :data:`~nbvplan.planner.ROI_KINDS`: the vertices the fitness counts (``ground``
+    with a ground model: the model's vertices)."""
+    model: SceneModel = field(default_factory=SceneModel)
+    """What the planner makes of the mesh: the ground under it and its canopy."""
     evolution: EvolutionConfig = field(default_factory=EvolutionConfig)
     """The evolutionary search's settings."""
     exact: bool = False
@@ -88,7 +91,7 @@ class PlanOptions:
                 "pitch_range": self.pitch_range_deg,
                 "population": self.evolution.population,
                 "generations": self.evolution.generations, "roi": self.roi,
-                "exact": self.exact, "seed": self.seed}
+                "exact": self.exact, "seed": self.seed, **self.model.fingerprint_options()}
 
 
 class PlanListener:
@@ -123,13 +126,18 @@ def source_fingerprint_options(source: CameraSource) -> dict:
             [origin.lat_deg, origin.lon_deg, origin.alt_m]}
 
 
+def input_files(mesh: Path, cameras: CameraSource, model: SceneModel) -> list[Path]:
+    """The files a run reads, for its fingerprint."""
+    return [mesh, cameras.path, *([model.ground_file] if model.ground_file else [])]
+
+
 def run_plan(mesh: Path, cameras: CameraSource, options: PlanOptions, out: Path,
              resume: bool = False, listener: PlanListener | None = None) -> PlanRun:
     """Plan ``options.views`` views on ``mesh`` after ``cameras``, into the folder ``out``."""
     listener = listener or PlanListener()
-    fingerprint = input_fingerprint("plan", [mesh, cameras.path], {
+    fingerprint = input_fingerprint("plan", input_files(mesh, cameras, options.model), {
         **options.fingerprint_options(), **source_fingerprint_options(cameras)})
-    inputs = load_planning_inputs(mesh, cameras)
+    inputs = load_planning_inputs(mesh, cameras, options.model)
     out_dir = ensure_writable_dir(out)
     placed, camera_file = inputs.placed, inputs.camera_file
     bounds = default_bounds(inputs.scene, options.area_m, options.z_range_m,

@@ -9,7 +9,7 @@ by side (``coverage.png``).
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -23,8 +23,18 @@ from nbvplan.io.checkpoint import input_fingerprint
 from nbvplan.io.mesh import write_ply
 from nbvplan.io.plan_file import write_ranking_csv
 from nbvplan.planner import ROI_KINDS, Plan, PlannedView, PlannerConfig, select_views
-from nbvplan.runs.inputs import CameraSource, load_planning_inputs, read_camera_source
-from nbvplan.runs.plan import PlanListener, source_fingerprint_options, write_plan_outputs
+from nbvplan.runs.inputs import (
+    CameraSource,
+    SceneModel,
+    load_planning_inputs,
+    read_camera_source,
+)
+from nbvplan.runs.plan import (
+    PlanListener,
+    input_files,
+    source_fingerprint_options,
+    write_plan_outputs,
+)
 from nbvplan.runs.resume import PlanProgress, resume_views
 from nbvplan.scene import Scene
 
@@ -39,6 +49,8 @@ class SelectOptions:
     """One of :data:`~nbvplan.fitness.FITNESS_KINDS`."""
     roi: str = "all"
     """One of :data:`~nbvplan.planner.ROI_KINDS`."""
+    model: SceneModel = field(default_factory=SceneModel)
+    """What the planner makes of the mesh: the ground under it and its canopy."""
     n_threads: int | None = None
     """Threads; None = every core."""
 
@@ -72,7 +84,7 @@ def run_select(mesh: Path, cameras: CameraSource, candidates: CameraSource,
                listener: PlanListener | None = None) -> SelectRun:
     """Pick up to ``options.views`` of ``candidates`` after ``cameras``, into ``out``."""
     listener = listener or PlanListener()
-    inputs = load_planning_inputs(mesh, cameras)
+    inputs = load_planning_inputs(mesh, cameras, options.model)
     camera_file = inputs.camera_file
     # Geotagged candidates go into the frame of the cameras already placed.
     candidate_file = read_camera_source(candidates, role="candidate",
@@ -86,9 +98,10 @@ def run_select(mesh: Path, cameras: CameraSource, candidates: CameraSource,
     if not pool:
         raise InputError(str(candidates.path), "cameras", "every candidate is already placed")
     config = PlannerConfig(fitness=options.fitness, n_threads=options.n_threads)
-    fingerprint = input_fingerprint("select", [mesh, cameras.path, candidates.path], {
-        "views": options.views, "fitness": options.fitness, "roi": options.roi,
-        **source_fingerprint_options(cameras)})
+    fingerprint = input_fingerprint(
+        "select", [*input_files(mesh, cameras, options.model), candidates.path], {
+            "views": options.views, "fitness": options.fitness, "roi": options.roi,
+            **options.model.fingerprint_options(), **source_fingerprint_options(cameras)})
     done: list[PlannedView] = []
     if resume:
         index_of = {camera.name: i for i, camera in enumerate(pool)}
