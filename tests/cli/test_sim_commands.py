@@ -109,6 +109,10 @@ def test_simulate_writes_results_summary_and_figures(tmp_path):
     (["--fitness", "visibility,teleport"], "teleport"),
     (["--runs", "0"], "--runs"),
     (["--scheduler", "tcp://127.0.0.1:9"], "--scheduler"),
+    (["--model", "truth,dream"], "--model"),
+    (["--model", "reconstruction", "--canopy", "foam"], "--canopy"),
+    (["--crowns", "palm"], "--crowns"),
+    (["--relief", "50"], "--relief"),
 ])
 def test_simulate_bad_input(tmp_path, args, needle):
     result = run("simulate", "--views", 1, "--runs", 1, "--population", 4, "--generations", 0,
@@ -122,5 +126,29 @@ def test_demo_end_to_end(tmp_path):
     result = run("demo", "--views", 1, "--out", tmp_path / "demo")
     assert result.exit_code == 0, result.output
     summary = (tmp_path / "demo" / "summary.md").read_text()
-    for method in ("visibility", "geometry", "random", "nadir", "oblique-grid"):
+    for method in ("visibility", "geometry", "random", "nadir", "oblique-grid",
+                   "visibility on reconstruction", "ground-visibility on reconstruction"):
         assert f"| {method} |" in summary
+
+
+def test_simulate_on_the_reconstruction_of_a_conifer_forest(tmp_path):
+    out = tmp_path / "study"
+    result = run("simulate", "--runs", 1, "--views", 2, "--fitness", "ground-visibility,random",
+                 "--model", "truth,reconstruction", "--crowns", "conifer", "--crown-base",
+                 "high", "--relief", 2, "--population", 6, "--generations", 1, "--out", out)
+    assert result.exit_code == 0, result.output
+    data = json.loads((out / "results.json").read_text())
+    assert data["config"]["models"] == ["truth", "reconstruction"]
+    assert data["config"]["forest"]["crown_shape_weights"] == [0.0, 1.0, 0.0]
+    assert data["config"]["forest"]["terrain_relief_m"] == 2.0
+    assert set(data["runs"][0]["methods"]) == {"ground-visibility", "random",
+                                               "ground-visibility on reconstruction"}
+    assert (out / "convergence_ground-visibility_on_reconstruction.png").is_file()
+
+
+def test_forest_kinds(tmp_path):
+    result = run("forest", "--seed", 1, "--targets", 5, "--crowns", "broadleaf",
+                 "--crown-base", "low", "--trees-per-ha", 450, "--out", tmp_path / "f")
+    assert result.exit_code == 0, result.output
+    bad = run("forest", "--crown-base", "sky", "--out", tmp_path / "g")
+    assert bad.exit_code == 2 and "--crown-base" in bad.output

@@ -8,13 +8,21 @@ import pytest
 from nbvplan.errors import InputError
 from nbvplan.optimize import EvolutionConfig
 from nbvplan.planner import default_bounds
+from nbvplan.scene import FaceLabel
 from nbvplan.sim.baselines import oblique_grid_views, random_nadir_views, random_views
-from nbvplan.sim.forest import ForestConfig, default_intrinsics, generate_forest
+from nbvplan.sim.forest import (
+    ForestConfig,
+    default_intrinsics,
+    generate_forest,
+    initial_nadir_cameras,
+)
 from nbvplan.sim.study import (
     ALL_METHODS,
     StudyConfig,
     cumulative_detection,
     make_forest,
+    method_of,
+    planning_model,
     run_once,
     run_study,
     summarize,
@@ -63,6 +71,44 @@ def test_random_baselines_stay_in_their_bounds(small_forest):
     for c in random_views(bounds, 10, k, rng):
         assert bounds.z_m[0] <= c.position_m[2] <= bounds.z_m[1]
         assert bounds.pitch_deg[0] <= c.pitch_deg <= bounds.pitch_deg[1]
+
+
+def test_a_study_on_both_models_plans_each_method_on_each_and_runs_baselines_once():
+    config = dataclasses.replace(TINY, runs=1, methods=("visibility", "ground-visibility",
+                                                        "oblique-grid"),
+                                 models=("truth", "reconstruction"))
+    result = run_once(config, 0)
+    assert list(result.methods) == ["visibility", "ground-visibility", "oblique-grid",
+                                    "visibility on reconstruction",
+                                    "ground-visibility on reconstruction"]
+    assert [method_of(name) for name in result.methods][-1] == ("ground-visibility",
+                                                                 "reconstruction")
+    # Planning on the truth is what it was before: the same seed, the same views.
+    truth_only = run_once(dataclasses.replace(config, models=("truth",)), 0)
+    assert truth_only.methods["visibility"].cameras == result.methods["visibility"].cameras
+    # On the reconstruction the views differ, and are judged in the true forest all the same.
+    on_reconstruction = result.methods["visibility on reconstruction"]
+    assert on_reconstruction.cameras != result.methods["visibility"].cameras
+    assert len(on_reconstruction.targets_seen) == config.views + 1
+
+
+def test_the_reconstruction_model_plans_on_a_labelled_ground_model():
+    forest = generate_forest(SMALL_FOREST, np.random.default_rng(3))
+    initial = initial_nadir_cameras(forest)
+    scene = planning_model(forest, initial, "reconstruction")
+    labels = scene.face_labels
+    assert set(np.unique(labels)) == {FaceLabel.UNKNOWN, FaceLabel.GROUND, FaceLabel.FOLIAGE}
+    assert planning_model(forest, initial, "truth") is forest.scene
+    with pytest.raises(InputError, match="model"):
+        planning_model(forest, initial, "dream")
+
+
+@pytest.mark.parametrize(("field", "value"), [("models", ()), ("models", ("truth", "truth")),
+                                              ("models", ("photo",)),
+                                              ("reconstruction_canopy", "foam")])
+def test_bad_models_are_refused(field, value):
+    with pytest.raises(InputError, match=field):
+        StudyConfig(**{field: value})
 
 
 def test_run_once_is_deterministic_and_complete():

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
+from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
 
@@ -37,6 +38,7 @@ from nbvplan.cli.common import (
 from nbvplan.errors import InputError
 from nbvplan.optimize import EvolutionConfig
 from nbvplan.sim.forest import DEFAULT_NADIR_ALTITUDE_M, ForestConfig
+from nbvplan.sim.forest_config import CROWN_BASE_KINDS, CROWN_KINDS, forest_kind
 from nbvplan.sim.study import ALL_METHODS, StudyConfig
 
 FOREST_DEFAULTS = ForestConfig()
@@ -44,9 +46,35 @@ STUDY_DEFAULTS = StudyConfig()
 EVOLUTION_DEFAULTS = EvolutionConfig()
 FOREST_OPTION_NAMES = {"n_targets": "--targets", "terrain_relief_m": "--relief",
                        "trees_per_hectare": "--trees-per-ha", "altitude_m": "--altitude"}
-STUDY_OPTION_NAMES = {"methods": "--fitness"}
-DEMO_METHODS = ("visibility", "geometry", "random", "nadir", "oblique-grid")
-"""The demo's methods: both fitnesses and the three baselines."""
+STUDY_OPTION_NAMES = {"methods": "--fitness", "models": "--model",
+                      "reconstruction_canopy": "--canopy"}
+DEMO_METHODS = ("visibility", "geometry", "ground-visibility", "random", "nadir",
+                "oblique-grid")
+"""The demo's methods: both fitnesses, J_v on the ground, and the three baselines."""
+DEMO_MODELS = ("truth", "reconstruction")
+"""The demo plans on both: the true forest and the reconstruction of its nadir photos."""
+
+Crowns = StrEnum("Crowns", {kind: kind for kind in CROWN_KINDS})
+CrownBase = StrEnum("CrownBase", {kind: kind for kind in CROWN_BASE_KINDS})
+TreesOption = Annotated[float, typer.Option("--trees-per-ha", help="Tree density.")]
+ReliefOption = Annotated[float, typer.Option(
+    "--relief", help="Terrain relief amplitude in metres (2 makes slopes of about 27 "
+    "degrees).")]
+CrownsOption = Annotated[Crowns, typer.Option(
+    "--crowns", help="mixed (the calibrated default), broadleaf (wide crowns of flat leaves) "
+    "or conifer (narrow, tall, dense cones).")]
+CrownBaseOption = Annotated[CrownBase, typer.Option(
+    "--crown-base", help="Crown base heights: default (2.5-5 m), low (1.5-3 m: little open "
+    "space under the crowns) or high (4-7 m).")]
+
+
+def _forest_config(targets: int, trees_per_ha: float, relief: float, crowns: Crowns,
+                   crown_base: CrownBase) -> ForestConfig:
+    """The forest the options describe (errors name the options)."""
+    with option_errors(FOREST_OPTION_NAMES):
+        kind = forest_kind(FOREST_DEFAULTS, crowns.value, crown_base.value)
+        return dataclasses.replace(kind, n_targets=targets, terrain_relief_m=relief,
+                                   trees_per_hectare=trees_per_ha)
 
 
 @app.command()
@@ -57,11 +85,10 @@ def forest(
                                                      "forest.")] = 0,
     targets: Annotated[int, typer.Option("--targets", help="Hidden people under the crowns.")
                        ] = FOREST_DEFAULTS.n_targets,
-    trees_per_ha: Annotated[float, typer.Option("--trees-per-ha", help="Tree density.")
-                            ] = FOREST_DEFAULTS.trees_per_hectare,
-    relief: Annotated[float, typer.Option("--relief", help="Terrain relief amplitude in "
-                                                           "metres.")
-                      ] = FOREST_DEFAULTS.terrain_relief_m,
+    trees_per_ha: TreesOption = FOREST_DEFAULTS.trees_per_hectare,
+    relief: ReliefOption = FOREST_DEFAULTS.terrain_relief_m,
+    crowns: CrownsOption = Crowns.mixed,
+    crown_base: CrownBaseOption = CrownBase.default,
     altitude: Annotated[float, typer.Option("--altitude", help="Altitude of the 6 x 6 nadir "
                                             "grid above ground, metres.")
                         ] = DEFAULT_NADIR_ALTITUDE_M,
@@ -81,10 +108,9 @@ def forest(
     from nbvplan.sim.reconstruction import reconstruct
     from nbvplan.sim.render import render
 
+    config = _forest_config(targets, trees_per_ha, relief, crowns, crown_base)
     with option_errors(FOREST_OPTION_NAMES):
         check_integer("seed", seed, 0)
-        config = dataclasses.replace(FOREST_DEFAULTS, n_targets=targets,
-                                     terrain_relief_m=relief, trees_per_hectare=trees_per_ha)
         out_dir = ensure_writable_dir(out)
         generated = generate_forest(config, np.random.default_rng(seed))
         intrinsics = default_intrinsics()
@@ -190,6 +216,19 @@ def simulate(
         "--fitness", help="Comma-separated methods: visibility, geometry, ground-visibility "
         "(J_v on the ground only) and the baselines random, nadir, oblique-grid.")
     ] = ",".join(STUDY_DEFAULTS.methods),
+    model: Annotated[str, typer.Option(
+        "--model", help="What the planned methods plan on, comma-separated: truth (the "
+        "simulated forest's mesh) and/or reconstruction (a 2.5D photogrammetry-like surface "
+        "of what the nadir photos see, with the ground estimated under it). Detection is "
+        "always judged in the true forest.")] = ",".join(STUDY_DEFAULTS.models),
+    canopy: Annotated[str, typer.Option(
+        "--canopy", help="How planners read the reconstruction's canopy: slab (over open "
+        "space between the trunks) or mesh (as it is).")
+    ] = STUDY_DEFAULTS.reconstruction_canopy,
+    trees_per_ha: TreesOption = FOREST_DEFAULTS.trees_per_hectare,
+    relief: ReliefOption = FOREST_DEFAULTS.terrain_relief_m,
+    crowns: CrownsOption = Crowns.mixed,
+    crown_base: CrownBaseOption = CrownBase.default,
     population: Annotated[int, typer.Option("--population", help="EA population size.")
                           ] = EVOLUTION_DEFAULTS.population,
     generations: Annotated[int, typer.Option("--generations", help="EA generations.")
@@ -210,9 +249,13 @@ def simulate(
     so --resume goes on with the runs not finished. Example:
     nbvplan simulate --runs 18 --views 20 --fitness visibility,geometry --out study/
     """
+    forest_config = _forest_config(FOREST_DEFAULTS.n_targets, trees_per_ha, relief, crowns,
+                                   crown_base)
     with option_errors(STUDY_OPTION_NAMES):
-        config = _study_config(runs, views, _parse_methods(fitness), population, generations,
-                               seed, exact)
+        config = dataclasses.replace(
+            _study_config(runs, views, _parse_methods(fitness), population, generations, seed,
+                          exact),
+            models=_parse_list(model), reconstruction_canopy=canopy, forest=forest_config)
         if jobs is not None:
             check_integer("jobs", jobs, 1)
     command = "nbvplan simulate " + " ".join(a for a in sys.argv[2:] if a != "--resume") \
@@ -230,15 +273,21 @@ def demo(
     seed: Annotated[int, typer.Option("--seed", help="Seed of the forest and the searches.")
                     ] = STUDY_DEFAULTS.seed,
 ) -> None:
-    """One simulated forest, both fitness functions and the baselines: figures and summary.
+    """One simulated forest: both fitness functions and J_v on the ground, planned on the
+    true forest and on the reconstruction of its nadir photos, and the baselines.
 
-    Takes about half a minute on 2 cores. Example: nbvplan demo --out demo-out/
+    Takes about a minute on 2 cores. Example: nbvplan demo --out demo-out/
     """
     with option_errors(STUDY_OPTION_NAMES):
-        config = _study_config(1, views, DEMO_METHODS, EVOLUTION_DEFAULTS.population,
-                               EVOLUTION_DEFAULTS.generations, seed, exact)
+        config = dataclasses.replace(
+            _study_config(1, views, DEMO_METHODS, EVOLUTION_DEFAULTS.population,
+                          EVOLUTION_DEFAULTS.generations, seed, exact), models=DEMO_MODELS)
     _run_study(out, config, None, None, f"nbvplan demo --views {views} --seed {seed}"
                + (" --exact" if exact else ""))
+
+
+def _parse_list(text: str) -> tuple[str, ...]:
+    return tuple(item.strip() for item in text.split(",") if item.strip())
 
 
 def _parse_methods(text: str) -> tuple[str, ...]:

@@ -30,6 +30,7 @@ def _config_json(config: StudyConfig) -> dict:
     # Through JSON once, so that it compares equal to what a reader gets back.
     return json.loads(json.dumps({
         "runs": config.runs, "views": config.views, "methods": list(config.methods),
+        "models": list(config.models), "reconstruction_canopy": config.reconstruction_canopy,
         "seed": config.seed, "nadir_altitude_m": config.nadir_altitude_m,
         "pitch_range_deg": list(config.pitch_range_deg), "area_margin_m": config.area_margin_m,
         "resolution_scale": config.resolution_scale, "exact": config.exact,

@@ -5,10 +5,17 @@ ranges, checked on construction.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from enum import StrEnum
 
-from nbvplan.checks import check_integer, check_interval, check_number, check_numbers
+from nbvplan.checks import (
+    check_choice,
+    check_integer,
+    check_interval,
+    check_number,
+    check_numbers,
+)
 from nbvplan.errors import InputError
 
 
@@ -169,6 +176,40 @@ def _check_weights(config, name: str, count: int) -> None:
     if sum(values) <= 0:
         raise InputError("", name, f"must be {count} weights >= 0, not all 0, got {values}")
     object.__setattr__(config, name, values)
+
+
+CROWN_KINDS = ("mixed", "broadleaf", "conifer")
+"""Kinds of crowns :func:`forest_kind` makes: ``mixed`` (the calibrated default: ellipsoid,
+cone and irregular crowns, flat leaf clusters), ``broadleaf`` (wide ellipsoid and irregular
+crowns of flat leaves) and ``conifer`` (narrow, tall, dense cones of needle clusters tilted up
+to 60 degrees)."""
+CROWN_BASE_KINDS = ("default", "low", "high")
+"""Heights of the crown bases :func:`forest_kind` makes: the default 2.5 to 5 m, ``low`` 1.5
+to 3 m (little open space under the crowns), ``high`` 4 to 7 m."""
+
+
+def forest_kind(config: ForestConfig | None = None, crowns: str = "mixed",
+                crown_base: str = "default") -> ForestConfig:
+    """``config`` (default: the calibrated forest) with the crowns and crown bases of a kind
+    (:data:`CROWN_KINDS`, :data:`CROWN_BASE_KINDS`); every other field is kept."""
+    config = ForestConfig() if config is None else config
+    check_choice("crowns", crowns, CROWN_KINDS)
+    check_choice("crown_base", crown_base, CROWN_BASE_KINDS)
+    changes: dict = {}
+    if crowns == "broadleaf":
+        changes.update(crown_shape_weights=(0.6, 0.0, 0.4), crown_radius_m=(3.0, 5.0),
+                       crown_height_m=(3.0, 6.0), leaf_max_tilt_deg=30.0)
+    elif crowns == "conifer":
+        # Needles are denser than leaves and less flat; at 6 m2/m3 the nadir grid sees about
+        # 47 of 100 targets (seeds 1, 2), near the mixed forest's 34.
+        changes.update(crown_shape_weights=(0.0, 1.0, 0.0), crown_radius_m=(2.0, 3.5),
+                       crown_height_m=(5.0, 10.0), leaf_area_density_m2_per_m3=6.0,
+                       leaf_max_tilt_deg=60.0)
+    if crown_base == "low":
+        changes.update(crown_base_height_m=(1.5, 3.0))
+    elif crown_base == "high":
+        changes.update(crown_base_height_m=(4.0, 7.0))
+    return dataclasses.replace(config, **changes)
 
 
 BENCHMARK_CONFIG = ForestConfig(ground_spacing_m=0.25, leaf_cluster_radius_m=0.45)

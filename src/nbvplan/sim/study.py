@@ -17,8 +17,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nbvplan.camera import Camera
-from nbvplan.checks import check_integer
+from nbvplan.checks import check_choice, check_integer
 from nbvplan.errors import InputError
+from nbvplan.ground import estimate_ground
 from nbvplan.optimize import EvolutionConfig
 from nbvplan.planner import (
     DEFAULT_AREA_MARGIN_M,
@@ -27,6 +28,8 @@ from nbvplan.planner import (
     default_bounds,
     plan_views,
 )
+from nbvplan.planning_scene import CanopyModel, planning_scene
+from nbvplan.scene import Scene
 from nbvplan.sim.baselines import oblique_grid_views, random_nadir_views, random_views
 from nbvplan.sim.forest import (
     DEFAULT_NADIR_ALTITUDE_M,
@@ -36,6 +39,7 @@ from nbvplan.sim.forest import (
     generate_forest,
     initial_nadir_cameras,
 )
+from nbvplan.sim.reconstruction import reconstruct
 from nbvplan.sim.render import detect_targets
 
 PLANNED_METHODS = {"visibility": ("visibility", "all"), "geometry": ("geometry", "all"),
@@ -43,6 +47,26 @@ PLANNED_METHODS = {"visibility": ("visibility", "all"), "geometry": ("geometry",
 """Planned methods: name -> (fitness, region of interest)."""
 BASELINES = ("random", "nadir", "oblique-grid")
 ALL_METHODS = (*PLANNED_METHODS, *BASELINES)
+MODEL_KINDS = ("truth", "reconstruction")
+"""What the planned methods plan on: ``truth``, the simulated forest's own mesh (every leaf,
+the ground under every crown, labelled); ``reconstruction``, what photogrammetry of the initial
+nadir photos recovers (:mod:`nbvplan.sim.reconstruction`: a 2.5D surface without labels), with
+the ground estimated from it (:func:`nbvplan.ground.estimate_ground`) and its canopy read as
+``StudyConfig.reconstruction_canopy`` says. Detection is always judged in the true forest."""
+RECONSTRUCTION_SUFFIX = " on reconstruction"
+"""A planned method's result name when it planned on the reconstruction."""
+
+
+def result_name(method: str, model: str) -> str:
+    """The name a method's results go under: the method itself on the truth."""
+    return method if model == "truth" else method + RECONSTRUCTION_SUFFIX
+
+
+def method_of(name: str) -> tuple[str, str]:
+    """(method, model) of a result name (the inverse of :func:`result_name`)."""
+    if name.endswith(RECONSTRUCTION_SUFFIX):
+        return name.removesuffix(RECONSTRUCTION_SUFFIX), "reconstruction"
+    return name, "truth"
 
 
 @dataclass(frozen=True)
@@ -55,6 +79,12 @@ class StudyConfig:
     """Views added per method and run."""
     methods: tuple[str, ...] = ALL_METHODS
     """Which of :data:`ALL_METHODS` to run."""
+    models: tuple[str, ...] = ("truth",)
+    """What the planned methods plan on, each of :data:`MODEL_KINDS` (baselines plan on
+    nothing and run once)."""
+    reconstruction_canopy: str = "slab"
+    """How a planner reads the reconstruction's canopy: ``slab`` (a slab over open space,
+    :class:`~nbvplan.planning_scene.CanopyModel`) or ``mesh`` (as it is)."""
     forest: ForestConfig = field(default_factory=ForestConfig)
     """The random forest of each run (its seed comes from the study's)."""
     evolution: EvolutionConfig = field(default_factory=EvolutionConfig)
@@ -85,6 +115,11 @@ class StudyConfig:
                              f"{', '.join(ALL_METHODS)}")
         if len(set(self.methods)) != len(self.methods):
             raise InputError("", "methods", "a method is listed twice")
+        if not self.models or len(set(self.models)) != len(self.models):
+            raise InputError("", "models", "choose each model once, at least one")
+        for model in self.models:
+            check_choice("models", model, MODEL_KINDS)
+        check_choice("reconstruction_canopy", self.reconstruction_canopy, ("mesh", "slab"))
         if not (0.0 <= self.area_margin_m <= 1000.0):
             raise InputError("", "area_margin_m", "must be in [0, 1000] metres")
         if not (self.resolution_scale > 0):
@@ -153,56 +188,74 @@ def run_once(config: StudyConfig, run: int, n_threads: int | None = 1,
     start = time.perf_counter()
     seeds = run_seeds(config)[run].spawn(1 + len(ALL_METHODS))
     forest = generate_forest(config.forest, np.random.default_rng(seeds[0]))
-    method_rng = {m: np.random.default_rng(s) for m, s in zip(ALL_METHODS, seeds[1:],
-                                                               strict=True)}
+    method_seeds = dict(zip(ALL_METHODS, seeds[1:], strict=True))
     intrinsics = default_intrinsics()
     initial = initial_nadir_cameras(forest, intrinsics, config.nadir_altitude_m)
     x0, y0, x1, y1 = forest.area_m
     margin = config.area_margin_m
-    bounds = default_bounds(forest.scene, area_m=(x0 - margin, y0 - margin, x1 + margin,
-                                                  y1 + margin),
-                            pitch_range_deg=config.pitch_range_deg)
+    area = (x0 - margin, y0 - margin, x1 + margin, y1 + margin)
+    bounds = default_bounds(forest.scene, area_m=area, pitch_range_deg=config.pitch_range_deg)
     initial_pixels = detect_targets(forest, initial, config.resolution_scale)
     results: dict[str, MethodResult] = {}
-    for method in config.methods:
-        method_start = time.perf_counter()
-        rng = method_rng[method]
-        fitness: tuple[float, ...] = ()
-        histories: tuple = ()
-        if method in PLANNED_METHODS:
-            kind, roi = PLANNED_METHODS[method]
-            plan = plan_views(forest.scene, initial, intrinsics, config.views, bounds, rng,
-                              PlannerConfig(fitness=kind, evolution=config.evolution,
-                                            n_threads=n_threads, exact=config.exact),
-                              roi=roi,
-                              on_view=None if on_view is None else
-                              (lambda view, method=method: on_view(method, view.step)))
-            cameras = [view.camera for view in plan.views]
-            fitness = tuple(view.fitness for view in plan.views)
-            histories = tuple(tuple((g.max_fitness, g.mean_fitness) for g in view.history)
-                              for view in plan.views)
-        else:
-            if method == "random":
-                cameras = random_views(bounds, config.views, intrinsics, rng)
-            elif method == "nadir":
-                cameras = random_nadir_views(forest, config.views, intrinsics,
-                                             config.nadir_altitude_m, rng)
+    for model in config.models:
+        scene = planning_model(forest, initial, model, config.reconstruction_canopy)
+        model_bounds = default_bounds(scene, area_m=area,
+                                      pitch_range_deg=config.pitch_range_deg)
+        for method in config.methods:
+            if method not in PLANNED_METHODS and model != config.models[0]:
+                continue  # baselines plan on nothing: once is enough
+            name = result_name(method, model) if method in PLANNED_METHODS else method
+            method_start = time.perf_counter()
+            # Every model's search of a method starts from the same seed.
+            rng = np.random.default_rng(method_seeds[method])
+            fitness: tuple[float, ...] = ()
+            histories: tuple = ()
+            if method in PLANNED_METHODS:
+                kind, roi = PLANNED_METHODS[method]
+                plan = plan_views(scene, initial, intrinsics, config.views, model_bounds, rng,
+                                  PlannerConfig(fitness=kind, evolution=config.evolution,
+                                                n_threads=n_threads, exact=config.exact),
+                                  roi=roi,
+                                  on_view=None if on_view is None else
+                                  (lambda view, name=name: on_view(name, view.step)))
+                cameras = [view.camera for view in plan.views]
+                fitness = tuple(view.fitness for view in plan.views)
+                histories = tuple(tuple((g.max_fitness, g.mean_fitness) for g in view.history)
+                                  for view in plan.views)
             else:
-                cameras = oblique_grid_views(forest, config.views, intrinsics,
-                                             config.nadir_altitude_m)
-            if on_view is not None:
-                on_view(method, config.views)
-        seconds = time.perf_counter() - method_start
-        added_pixels = detect_targets(forest, cameras, config.resolution_scale)
-        seen, pixels = cumulative_detection(initial_pixels, added_pixels)
-        results[method] = MethodResult(
-            method=method, cameras=tuple(cameras), targets_seen=seen, target_pixels=pixels,
-            fitness=fitness, histories=histories, seconds=seconds,
-            pixels_per_camera=tuple(tuple(int(p) for p in row) for row in added_pixels))
+                if method == "random":
+                    cameras = random_views(bounds, config.views, intrinsics, rng)
+                elif method == "nadir":
+                    cameras = random_nadir_views(forest, config.views, intrinsics,
+                                                 config.nadir_altitude_m, rng)
+                else:
+                    cameras = oblique_grid_views(forest, config.views, intrinsics,
+                                                 config.nadir_altitude_m)
+                if on_view is not None:
+                    on_view(method, config.views)
+            seconds = time.perf_counter() - method_start
+            added_pixels = detect_targets(forest, cameras, config.resolution_scale)
+            seen, pixels = cumulative_detection(initial_pixels, added_pixels)
+            results[name] = MethodResult(
+                method=name, cameras=tuple(cameras), targets_seen=seen, target_pixels=pixels,
+                fitness=fitness, histories=histories, seconds=seconds,
+                pixels_per_camera=tuple(tuple(int(p) for p in row) for row in added_pixels))
     return RunResult(run=run, initial=tuple(initial),
                      initial_pixels=tuple(tuple(int(p) for p in row) for row in initial_pixels),
                      methods=results, n_faces=forest.scene.n_faces,
                      n_targets=len(forest.targets), seconds=time.perf_counter() - start)
+
+
+def planning_model(forest: Forest, initial: Sequence[Camera], model: str,
+                   canopy: str = "slab") -> Scene:
+    """The scene a planner plans on under ``model`` (see :data:`MODEL_KINDS`)."""
+    if model == "truth":
+        return forest.scene
+    check_choice("model", model, MODEL_KINDS)
+    reconstruction = reconstruct(forest.scene, initial)
+    mesh = Scene.from_arrays(reconstruction.vertices_m, reconstruction.faces)
+    ground = estimate_ground(reconstruction.vertices_m, reconstruction.faces)
+    return planning_scene(mesh, ground, CanopyModel() if canopy == "slab" else None).scene
 
 
 def cumulative_detection(initial_pixels: np.ndarray, added_pixels: np.ndarray
