@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import rasterio
+from affine import Affine
 from conftest import FAST, run
 
 from nbvplan.ground import GroundModel
@@ -81,10 +83,16 @@ def test_bad_ground_inputs_exit_2_with_one_line(reconstructed, tmp_path):
                        "--out", out), "missing.tif", "cannot read")
     one_line_error(run("plan", mesh, "--cameras", cams, "--canopy", "slab", "--out", out),
                    "--canopy", "ground")
+    broken = tmp_path / "broken.tif"
+    broken.write_bytes(b"")
+    one_line_error(run("plan", mesh, "--cameras", cams, "--ground", broken, "--out", out),
+                   "broken.tif")
     nan_dtm = tmp_path / "nan.tif"
-    nan_dtm.write_bytes(b"")
+    with rasterio.open(nan_dtm, "w", driver="GTiff", width=4, height=4, count=1,
+                       dtype="float64", transform=Affine(4.0, 0.0, 0.0, 0.0, -4.0, 16.0)) as dst:
+        dst.write(np.full((1, 4, 4), np.nan))
     one_line_error(run("plan", mesh, "--cameras", cams, "--ground", nan_dtm, "--out", out),
-                   "nan.tif")
+                   "nan.tif", "heights")
     # A DTM far away from the mesh: it lies nowhere under it.
     far = tmp_path / "far.tif"
     write_ground_raster(far, GroundModel((5000.0, 5000.0), 1.0, np.zeros((4, 4))), crs=None)
