@@ -75,7 +75,8 @@ def alpha_figure(alpha_of_m, path: str | Path, max_views: int = 10) -> None:
 
 
 def curves_figure(views: Sequence[int], curves: Mapping[str, np.ndarray], path: str | Path,
-                  ylabel: str, title: str, total: float | None = None) -> None:
+                  ylabel: str, title: str, total: float | None = None,
+                  variant_suffix: str = " on reconstruction") -> None:
     """A mean line with a min-max band per method, against the number of added views.
 
     Parameters
@@ -83,12 +84,21 @@ def curves_figure(views: Sequence[int], curves: Mapping[str, np.ndarray], path: 
     views : (V,) added-view counts (0 = initial cameras only)
     curves : {method: (R, V) array, one row per run}
     total : draws a dashed line at this value (e.g. the number of targets)
+    variant_suffix : a method named ``<base><suffix>`` is drawn dashed in ``<base>``'s colour
+        (the same method planned on another model), without a band
     """
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6.0, 4.0))
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    colours: dict[str, str] = {}
     for method, runs in curves.items():
         runs = np.asarray(runs, dtype=float)
+        base = method.removesuffix(variant_suffix)
+        if base != method and base in colours:
+            ax.plot(views, runs.mean(axis=0), label=method, lw=2, ls="--",
+                    color=colours[base])
+            continue
         line, = ax.plot(views, runs.mean(axis=0), label=method, lw=2)
+        colours[method] = line.get_color()
         ax.fill_between(views, runs.min(axis=0), runs.max(axis=0), color=line.get_color(),
                         alpha=0.15)
     if total is not None:
