@@ -84,3 +84,21 @@ def convert(
         where = f"; origin {o.lat_deg:.7f}, {o.lon_deg:.7f}, {o.alt_m:.2f} m"
     out_console.print(escape(f"{kind}: {len(camera_file.cameras)} cameras, {skipped} skipped; "
                              f"wrote {out}{where}"), highlight=False, soft_wrap=True)
+
+
+@cameras_app.command("presets")
+@handles_input_errors
+def presets() -> None:
+    """List the drone camera presets --camera takes (image size, fields of view, source)."""
+    from rich.table import Table
+
+    from nbvplan.camera_presets import PRESETS
+
+    table = Table(title="camera presets (DJI's published specifications)")
+    for column in ("name", "camera", "image (px)", "diagonal FOV", "horizontal FOV"):
+        table.add_column(column)
+    for preset in PRESETS.values():
+        table.add_row(preset.name, preset.description,
+                      f"{preset.width_px} x {preset.height_px}",
+                      f"{preset.diagonal_fov_deg:g} deg", f"{preset.horizontal_fov_deg:.1f} deg")
+    out_console.print(table)
