@@ -113,6 +113,8 @@ def test_simulate_writes_results_summary_and_figures(tmp_path):
     (["--model", "reconstruction", "--canopy", "foam"], "--canopy"),
     (["--crowns", "palm"], "--crowns"),
     (["--relief", "50"], "--relief"),
+    (["--detect-extent", "4,1"], "--detect-extent"),
+    (["--detect-extent", "four"], "--detect-extent"),
 ])
 def test_simulate_bad_input(tmp_path, args, needle):
     result = run("simulate", "--views", 1, "--runs", 1, "--population", 4, "--generations", 0,
@@ -135,8 +137,10 @@ def test_simulate_on_the_reconstruction_of_a_conifer_forest(tmp_path):
     out = tmp_path / "study"
     result = run("simulate", "--runs", 1, "--views", 2, "--fitness", "ground-visibility,random",
                  "--model", "truth,reconstruction", "--crowns", "conifer", "--crown-base",
-                 "high", "--relief", 2, "--population", 6, "--generations", 1, "--out", out)
+                 "high", "--relief", 2, "--detect-extent", "1,4,25", "--population", 6,
+                 "--generations", 1, "--out", out)
     assert result.exit_code == 0, result.output
+    assert "| E = 1 | E = 4 | E = 25 |" in (out / "summary.md").read_text()
     data = json.loads((out / "results.json").read_text())
     assert data["config"]["models"] == ["truth", "reconstruction"]
     assert data["config"]["forest"]["crown_shape_weights"] == [0.0, 1.0, 0.0]

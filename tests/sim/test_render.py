@@ -26,6 +26,7 @@ from nbvplan.sim.render import (
     SUN_DIRECTION_W,
     detect_targets,
     detect_targets_full_render,
+    pixel_extent,
     pixel_rays,
     render,
 )
@@ -232,3 +233,31 @@ def test_nadir_grid_misses_most_targets_and_oblique_views_reveal_them():
                            (math.degrees(a) + 180.0) % 360.0, k))
     revealed = (detect_targets(forest, ring) > 0).any(axis=0) & ~seen
     assert revealed.sum() >= 0.5 * (~seen).sum()
+
+
+# --- detection at more than one pixel --------------------------------------------------------
+
+def test_pixel_extent_of_simple_shapes():
+    width = 100
+    assert pixel_extent(np.array([505]), width) == 1.0
+    row = np.arange(10) + 3 * width                      # ten pixels in a row
+    assert pixel_extent(row, width) == pytest.approx(10.0)
+    block = (np.arange(5)[:, None] * width + np.arange(20)[None, :]).ravel()  # 20 x 5
+    assert pixel_extent(block, width) == pytest.approx(math.hypot(19, 4) + 1, rel=0.005)
+
+
+def test_a_person_below_a_nadir_camera_covers_what_the_pinhole_model_predicts():
+    """A 1.8 m x 0.5 m target 30 m straight below a 640 x 480, 70 degree camera."""
+    lying = ((4.1, 4.75, -0.02), (5.9, 5.25, 0.3))
+    forest = hand_forest([lying])
+    k = Intrinsics.from_hfov(640, 480, 70.0)
+    camera = Camera((5.0, 5.0, 30.3), -90.0, 0.0, k)   # 30 m above the target's top
+    counts, extents = detect_targets(forest, [camera], with_extents=True)
+    scale = k.focal_px / 30.0                            # pixels per metre at the top face
+    assert counts[0, 0] == pytest.approx(1.8 * 0.5 * scale**2, rel=0.10)
+    assert extents[0, 0] == pytest.approx(math.hypot(1.8, 0.5) * scale, rel=0.10)
+    assert (counts == detect_targets(forest, [camera])).all()
+    # Twice as far, half the extent.
+    far = Camera((5.0, 5.0, 60.3), -90.0, 0.0, k)
+    far_extent = detect_targets(forest, [far], with_extents=True)[1][0, 0]
+    assert far_extent == pytest.approx(extents[0, 0] / 2, rel=0.10)

@@ -20,6 +20,7 @@ from nbvplan.sim.study import (
     ALL_METHODS,
     StudyConfig,
     cumulative_detection,
+    cumulative_extent_detection,
     make_forest,
     method_of,
     planning_model,
@@ -109,6 +110,23 @@ def test_the_reconstruction_model_plans_on_a_labelled_ground_model():
 def test_bad_models_are_refused(field, value):
     with pytest.raises(InputError, match=field):
         StudyConfig(**{field: value})
+
+
+def test_detection_at_more_than_one_pixel():
+    config = dataclasses.replace(TINY, runs=1, methods=("visibility", "oblique-grid"),
+                                 detect_extent_px=(1, 4, 15))
+    result = run_once(config, 0)
+    for method in result.methods.values():
+        one, four, fifteen = (method.targets_detected[e] for e in (1, 4, 15))
+        assert one == method.targets_seen             # one pixel: the paper's rule
+        assert all(a >= b >= c for a, b, c in zip(one, four, fifteen, strict=True))
+        assert list(four) == sorted(four)
+        assert len(method.extents_per_camera) == config.views
+    assert cumulative_extent_detection([[0.0, 5.0]], [[3.0, 0.0], [4.5, 0.0]], 4) == (1, 1, 2)
+    with pytest.raises(InputError, match="detect_extent_px"):
+        StudyConfig(detect_extent_px=(4, 1))
+    with pytest.raises(InputError, match="detect_extent_px"):
+        StudyConfig(detect_extent_px=(0,))
 
 
 def test_run_once_is_deterministic_and_complete():

@@ -47,7 +47,7 @@ EVOLUTION_DEFAULTS = EvolutionConfig()
 FOREST_OPTION_NAMES = {"n_targets": "--targets", "terrain_relief_m": "--relief",
                        "trees_per_hectare": "--trees-per-ha", "altitude_m": "--altitude"}
 STUDY_OPTION_NAMES = {"methods": "--fitness", "models": "--model",
-                      "reconstruction_canopy": "--canopy"}
+                      "reconstruction_canopy": "--canopy", "detect_extent_px": "--detect-extent"}
 DEMO_METHODS = ("visibility", "geometry", "ground-visibility", "random", "nadir",
                 "oblique-grid")
 """The demo's methods: both fitnesses, J_v on the ground, and the three baselines."""
@@ -225,6 +225,11 @@ def simulate(
         "--canopy", help="How planners read the reconstruction's canopy: slab (over open "
         "space between the trunks) or mesh (as it is).")
     ] = STUDY_DEFAULTS.reconstruction_canopy,
+    detect_extent: Annotated[str, typer.Option(
+        "--detect-extent", help="Detection criteria, comma-separated: a target counts as "
+        "detected when one view shows at least this many pixels along its longest visible "
+        "extent (1 = the paper's one pixel; 4, 15, 25 = the Johnson criteria's detect, "
+        "recognise, identify).")] = ",".join(str(e) for e in STUDY_DEFAULTS.detect_extent_px),
     trees_per_ha: TreesOption = FOREST_DEFAULTS.trees_per_hectare,
     relief: ReliefOption = FOREST_DEFAULTS.terrain_relief_m,
     crowns: CrownsOption = Crowns.mixed,
@@ -255,7 +260,8 @@ def simulate(
         config = dataclasses.replace(
             _study_config(runs, views, _parse_methods(fitness), population, generations, seed,
                           exact),
-            models=_parse_list(model), reconstruction_canopy=canopy, forest=forest_config)
+            models=_parse_list(model), reconstruction_canopy=canopy, forest=forest_config,
+            detect_extent_px=_parse_extents(detect_extent))
         if jobs is not None:
             check_integer("jobs", jobs, 1)
     command = "nbvplan simulate " + " ".join(a for a in sys.argv[2:] if a != "--resume") \
@@ -284,6 +290,14 @@ def demo(
                           EVOLUTION_DEFAULTS.generations, seed, exact), models=DEMO_MODELS)
     _run_study(out, config, None, None, f"nbvplan demo --views {views} --seed {seed}"
                + (" --exact" if exact else ""))
+
+
+def _parse_extents(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(item) for item in _parse_list(text))
+    except ValueError:
+        raise InputError("--detect-extent", "", f"expected whole pixel counts, got {text!r}"
+                         ) from None
 
 
 def _parse_list(text: str) -> tuple[str, ...]:

@@ -31,6 +31,7 @@ def _config_json(config: StudyConfig) -> dict:
     return json.loads(json.dumps({
         "runs": config.runs, "views": config.views, "methods": list(config.methods),
         "models": list(config.models), "reconstruction_canopy": config.reconstruction_canopy,
+        "detect_extent_px": list(config.detect_extent_px),
         "seed": config.seed, "nadir_altitude_m": config.nadir_altitude_m,
         "pitch_range_deg": list(config.pitch_range_deg), "area_margin_m": config.area_margin_m,
         "resolution_scale": config.resolution_scale, "exact": config.exact,
@@ -48,12 +49,15 @@ def study_json(config: StudyConfig, results: Sequence[RunResult], wall_s: float 
             "run": r.run, "n_faces": r.n_faces, "n_targets": r.n_targets, "seconds": r.seconds,
             "initial_cameras": [_camera_json(c) for c in r.initial],
             "initial_pixels": [list(row) for row in r.initial_pixels],
+            "initial_extents": [list(row) for row in r.initial_extents],
             "methods": {name: {
                 "targets_seen": list(m.targets_seen), "target_pixels": list(m.target_pixels),
                 "fitness": list(m.fitness), "seconds": m.seconds,
                 "histories": [[list(g) for g in h] for h in m.histories],
                 "cameras": [_camera_json(c) for c in m.cameras],
                 "pixels_per_camera": [list(row) for row in m.pixels_per_camera],
+                "extents_per_camera": [list(row) for row in m.extents_per_camera],
+                "targets_detected": {str(e): list(v) for e, v in m.targets_detected.items()},
             } for name, m in r.methods.items()},
         } for r in results],
         "summary": {method: {str(v): {"mean": mean, "min": lo, "max": hi}
@@ -139,16 +143,23 @@ def _run_from_json(entry: dict, intrinsics) -> RunResult:
     def rows(items) -> tuple[tuple[int, ...], ...]:
         return tuple(tuple(int(v) for v in row) for row in items)
 
+    def extent_rows(items) -> tuple[tuple[float, ...], ...]:
+        return tuple(tuple(float(v) for v in row) for row in items)
+
     methods = {name: MethodResult(
         method=name, cameras=cameras(m["cameras"]),
         targets_seen=tuple(int(v) for v in m["targets_seen"]),
         target_pixels=tuple(int(v) for v in m["target_pixels"]),
         fitness=tuple(float(v) for v in m["fitness"]),
         histories=tuple(tuple((float(a), float(b)) for a, b in h) for h in m["histories"]),
-        seconds=float(m["seconds"]), pixels_per_camera=rows(m["pixels_per_camera"]))
+        seconds=float(m["seconds"]), pixels_per_camera=rows(m["pixels_per_camera"]),
+        extents_per_camera=extent_rows(m["extents_per_camera"]),
+        targets_detected={int(e): tuple(int(v) for v in counts)
+                          for e, counts in m["targets_detected"].items()})
         for name, m in entry["methods"].items()}
     return RunResult(run=int(entry["run"]), initial=cameras(entry["initial_cameras"]),
                      initial_pixels=rows(entry["initial_pixels"]), methods=methods,
+                     initial_extents=extent_rows(entry["initial_extents"]),
                      n_faces=int(entry["n_faces"]), n_targets=int(entry["n_targets"]),
                      seconds=float(entry["seconds"]))
 
@@ -173,6 +184,18 @@ def summary_markdown(config: StudyConfig, results: Sequence[RunResult],
     for method, table in summarize(results, views).items():
         cells = [f"{table[v][0]:.1f} [{table[v][1]}, {table[v][2]}]" for v in views]
         lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    extents = [e for e in config.detect_extent_px if e > 1]
+    if extents and results:
+        lines += ["", f"Targets seen with at least E pixels along their longest visible extent "
+                  f"in one view (mean over runs) after {config.views} added views; "
+                  "E = 1 is the table above:", ""]
+        lines.append("| method | " + " | ".join(f"E = {e}" for e in config.detect_extent_px)
+                     + " |")
+        lines.append("|---|" + "---|" * len(config.detect_extent_px))
+        for method in results[0].methods:
+            cells = [sum(r.methods[method].targets_detected[e][-1] for r in results)
+                     / len(results) for e in config.detect_extent_px]
+            lines.append(f"| {method} | " + " | ".join(f"{c:.1f}" for c in cells) + " |")
     lines += ["", "Target pixels summed over all cameras and targets after "
               f"{config.views} added views (mean over runs):", ""]
     lines += ["| method | pixels |", "|---|---|"]

@@ -133,7 +133,8 @@ def render(scene: Scene, camera: Camera, face_target_id: np.ndarray | None = Non
 
 
 def detect_targets(forest: Forest, cameras: Sequence[Camera],
-                   resolution_scale: float = 1.0) -> np.ndarray:
+                   resolution_scale: float = 1.0, with_extents: bool = False
+                   ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Pixels of each target each camera sees, every target rendered alone with the forest.
 
     Per camera, each target's axis-aligned bounding box is projected (its 8 corners) and clipped
@@ -152,16 +153,21 @@ def detect_targets(forest: Forest, cameras: Sequence[Camera],
     cameras : the views; each renders at ``intrinsics.scaled(resolution_scale)``
     resolution_scale : > 0; 1 means each camera's own image size. Lower resolutions count fewer
         tiny glimpses (see the module docstring), so compare numbers at one scale only.
+    with_extents : also return each target's longest extent in each view (see
+        :func:`pixel_extent`)
 
     Returns
     -------
-    (n_cameras, n_targets) int64: target pixels per camera; ``> 0`` means seen.
+    (n_cameras, n_targets) int64: target pixels per camera; ``> 0`` means seen. With
+    ``with_extents``, also (n_cameras, n_targets) float64: the longest extent in pixels of the
+    part of each target that each camera sees (0 where it sees none).
     """
     cameras = _scaled_cameras(forest, cameras, resolution_scale)
     n_targets = len(forest.targets)
     counts = np.zeros((len(cameras), n_targets), dtype=np.int64)
+    extents = np.zeros((len(cameras), n_targets))
     if n_targets == 0:
-        return counts
+        return (counts, extents) if with_extents else counts
     target_scenes = forest.target_scenes()
     bounds = np.stack([t.bounds_m for t in forest.targets])                # (T, 2, 3)
     corner_pick = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
@@ -192,8 +198,35 @@ def detect_targets(forest: Forest, cameras: Sequence[Camera],
             forest_depth = np.full(len(directions), np.inf)
             forest_depth[needed] = forest.scene.cast_rays(camera.center_w, directions[needed])[1]
             for t, pixels, target_depth in hits:
-                counts[c, t] = int(np.count_nonzero(target_depth < forest_depth[pixels]))
-    return counts
+                shown = target_depth < forest_depth[pixels]
+                counts[c, t] = int(np.count_nonzero(shown))
+                if with_extents and counts[c, t]:
+                    extents[c, t] = pixel_extent(pixels[shown], k.width_px)
+    return (counts, extents) if with_extents else counts
+
+
+EXTENT_DIRECTIONS = 32
+"""Directions over a half turn along which :func:`pixel_extent` measures (5.6 degrees apart:
+the measured extent is within 0.4 % of the true one along any direction)."""
+
+
+def pixel_extent(pixels: np.ndarray, width_px: int) -> float:
+    """The longest extent in pixels of a set of pixels: the largest spread of their centres along
+    any direction (the blob's Feret diameter, measured along :data:`EXTENT_DIRECTIONS`), plus
+    one pixel for the pixels' own width. A single pixel is 1; a person lying straight below a
+    camera spans its length in pixels, which is what detection criteria count (Johnson: about
+    4 pixels along the longest extent to detect, 15 to recognise, 25 to identify).
+
+    Parameters
+    ----------
+    pixels : (P,) int flat row-major pixel indices, P >= 1
+    width_px : the image's width
+    """
+    rows, cols = np.divmod(np.asarray(pixels, dtype=np.int64), width_px)
+    points = np.column_stack([cols, rows]).astype(np.float64)
+    angles = np.linspace(0.0, np.pi, EXTENT_DIRECTIONS, endpoint=False)
+    along = points @ np.stack([np.cos(angles), np.sin(angles)])
+    return float((along.max(axis=0) - along.min(axis=0)).max() + 1.0)
 
 
 def detect_targets_full_render(forest: Forest, cameras: Sequence[Camera],

@@ -82,6 +82,10 @@ class StudyConfig:
     models: tuple[str, ...] = ("truth",)
     """What the planned methods plan on, each of :data:`MODEL_KINDS` (baselines plan on
     nothing and run once)."""
+    detect_extent_px: tuple[int, ...] = (1,)
+    """Detection criteria, in pixels along a target's longest visible extent in one view: 1 is
+    the paper's rule (one pixel), 4, 15 and 25 are the Johnson criteria's detect, recognise and
+    identify. The first is what ``targets_seen`` counts only when it is 1."""
     reconstruction_canopy: str = "slab"
     """How a planner reads the reconstruction's canopy: ``slab`` (a slab over open space,
     :class:`~nbvplan.planning_scene.CanopyModel`) or ``mesh`` (as it is)."""
@@ -120,6 +124,13 @@ class StudyConfig:
         for model in self.models:
             check_choice("models", model, MODEL_KINDS)
         check_choice("reconstruction_canopy", self.reconstruction_canopy, ("mesh", "slab"))
+        extents = self.detect_extent_px
+        if (not isinstance(extents, tuple) or not extents
+                or tuple(sorted(set(extents))) != extents):
+            raise InputError("", "detect_extent_px", "must be increasing pixel counts, at "
+                             f"least one, got {extents!r}")
+        for extent in extents:
+            check_integer("detect_extent_px", extent, 1, 10_000)
         if not (0.0 <= self.area_margin_m <= 1000.0):
             raise InputError("", "area_margin_m", "must be in [0, 1000] metres")
         if not (self.resolution_scale > 0):
@@ -147,6 +158,13 @@ class MethodResult:
     """Wall time to place this method's views."""
     pixels_per_camera: tuple[tuple[int, ...], ...] = ()
     """(V, n_targets) target pixels of each added view."""
+    extents_per_camera: tuple[tuple[float, ...], ...] = ()
+    """(V, n_targets) longest extent in pixels of what each added view sees of each target
+    (:func:`nbvplan.sim.render.pixel_extent`; 0 where it sees none), to 0.1 pixel."""
+    targets_detected: dict[int, tuple[int, ...]] = field(default_factory=dict)
+    """Per detection extent E of the study: targets seen in at least one camera with at least E
+    pixels along their longest visible extent (one view, not summed over views), after 0, 1,
+    ..., V added views."""
 
 
 @dataclass(frozen=True)
@@ -161,6 +179,8 @@ class RunResult:
     n_faces: int
     n_targets: int
     seconds: float
+    initial_extents: tuple[tuple[float, ...], ...] = ()
+    """(36, n_targets) longest visible extent in pixels of each target in each initial camera."""
 
 
 def run_seeds(config: StudyConfig) -> list[np.random.SeedSequence]:
@@ -195,7 +215,8 @@ def run_once(config: StudyConfig, run: int, n_threads: int | None = 1,
     margin = config.area_margin_m
     area = (x0 - margin, y0 - margin, x1 + margin, y1 + margin)
     bounds = default_bounds(forest.scene, area_m=area, pitch_range_deg=config.pitch_range_deg)
-    initial_pixels = detect_targets(forest, initial, config.resolution_scale)
+    initial_pixels, initial_extents = detect_targets(forest, initial, config.resolution_scale,
+                                                     with_extents=True)
     results: dict[str, MethodResult] = {}
     for model in config.models:
         scene = planning_model(forest, initial, model, config.reconstruction_canopy)
@@ -234,14 +255,21 @@ def run_once(config: StudyConfig, run: int, n_threads: int | None = 1,
                 if on_view is not None:
                     on_view(method, config.views)
             seconds = time.perf_counter() - method_start
-            added_pixels = detect_targets(forest, cameras, config.resolution_scale)
+            added_pixels, added_extents = detect_targets(forest, cameras,
+                                                         config.resolution_scale,
+                                                         with_extents=True)
             seen, pixels = cumulative_detection(initial_pixels, added_pixels)
             results[name] = MethodResult(
                 method=name, cameras=tuple(cameras), targets_seen=seen, target_pixels=pixels,
                 fitness=fitness, histories=histories, seconds=seconds,
-                pixels_per_camera=tuple(tuple(int(p) for p in row) for row in added_pixels))
+                pixels_per_camera=tuple(tuple(int(p) for p in row) for row in added_pixels),
+                extents_per_camera=_tenths(added_extents),
+                targets_detected={e: cumulative_extent_detection(initial_extents,
+                                                                 added_extents, e)
+                                  for e in config.detect_extent_px})
     return RunResult(run=run, initial=tuple(initial),
                      initial_pixels=tuple(tuple(int(p) for p in row) for row in initial_pixels),
+                     initial_extents=_tenths(initial_extents),
                      methods=results, n_faces=forest.scene.n_faces,
                      n_targets=len(forest.targets), seconds=time.perf_counter() - start)
 
@@ -278,6 +306,32 @@ def cumulative_detection(initial_pixels: np.ndarray, added_pixels: np.ndarray
         seen_counts.append(int(seen.sum()))
         pixel_counts.append(total)
     return tuple(seen_counts), tuple(pixel_counts)
+
+
+def cumulative_extent_detection(initial_extents: np.ndarray, added_extents: np.ndarray,
+                                extent_px: float) -> tuple[int, ...]:
+    """Targets seen with at least ``extent_px`` pixels along their longest visible extent in
+    at least one camera, after 0..V added views.
+
+    Parameters
+    ----------
+    initial_extents : (K, T) longest visible extents of the initial cameras, pixels
+    added_extents : (V, T) the same for the added views, in order
+    """
+    n_targets = np.shape(added_extents)[1] if np.size(added_extents) else np.shape(
+        initial_extents)[-1]
+    best = np.asarray(initial_extents, dtype=np.float64).reshape(-1, n_targets).max(
+        axis=0, initial=0.0)
+    counts = [int(np.count_nonzero(best >= extent_px))]
+    for row in np.asarray(added_extents, dtype=np.float64).reshape(-1, n_targets):
+        best = np.maximum(best, row)
+        counts.append(int(np.count_nonzero(best >= extent_px)))
+    return tuple(counts)
+
+
+def _tenths(extents: np.ndarray) -> tuple[tuple[float, ...], ...]:
+    """Extents in pixels to 0.1 pixel, as stored."""
+    return tuple(tuple(round(float(v), 1) for v in row) for row in np.asarray(extents))
 
 
 def run_study(config: StudyConfig, jobs: int | None = None, scheduler: str | None = None,
