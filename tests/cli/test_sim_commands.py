@@ -115,6 +115,7 @@ def test_simulate_writes_results_summary_and_figures(tmp_path):
     (["--relief", "50"], "--relief"),
     (["--detect-extent", "4,1"], "--detect-extent"),
     (["--detect-extent", "four"], "--detect-extent"),
+    (["--camera", "phantom"], "--camera"),
 ])
 def test_simulate_bad_input(tmp_path, args, needle):
     result = run("simulate", "--views", 1, "--runs", 1, "--population", 4, "--generations", 0,
@@ -148,6 +149,21 @@ def test_simulate_on_the_reconstruction_of_a_conifer_forest(tmp_path):
     assert set(data["runs"][0]["methods"]) == {"ground-visibility", "random",
                                                "ground-visibility on reconstruction"}
     assert (out / "convergence_ground-visibility_on_reconstruction.png").is_file()
+
+
+def test_a_thermal_study_and_forest(tmp_path):
+    out = tmp_path / "study"
+    result = run("simulate", "--runs", 1, "--views", 1, "--fitness", "visibility",
+                 "--camera", "m30t-thermal", "--population", 4, "--generations", 0,
+                 "--out", out)
+    assert result.exit_code == 0, result.output
+    data = json.loads((out / "results.json").read_text())
+    assert data["config"]["camera"] == "m30t-thermal"
+    forest = run("forest", "--seed", 1, "--targets", 3, "--camera", "m30t-thermal",
+                 "--out", tmp_path / "f")
+    assert forest.exit_code == 0, forest.output
+    intrinsics = read_camera_file(tmp_path / "f" / "cameras.json").intrinsics
+    assert (intrinsics.width_px, intrinsics.height_px) == (640, 512)
 
 
 def test_forest_kinds(tmp_path):

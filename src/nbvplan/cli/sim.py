@@ -63,6 +63,9 @@ ReliefOption = Annotated[float, typer.Option(
 CrownsOption = Annotated[Crowns, typer.Option(
     "--crowns", help="mixed (the calibrated default), broadleaf (wide crowns of flat leaves) "
     "or conifer (narrow, tall, dense cones).")]
+CameraOption = Annotated[str, typer.Option(
+    "--camera", help="The drone camera: default (640 x 480, 70 degrees) or a preset "
+    "(nbvplan cameras presets lists them, e.g. m30t-thermal).")]
 CrownBaseOption = Annotated[CrownBase, typer.Option(
     "--crown-base", help="Crown base heights: default (2.5-5 m), low (1.5-3 m: little open "
     "space under the crowns) or high (4-7 m).")]
@@ -92,6 +95,7 @@ def forest(
     altitude: Annotated[float, typer.Option("--altitude", help="Altitude of the 6 x 6 nadir "
                                             "grid above ground, metres.")
                         ] = DEFAULT_NADIR_ALTITUDE_M,
+    camera: CameraOption = "default",
 ) -> None:
     """Generate a random forest with hidden targets and its 36 initial nadir cameras.
 
@@ -100,6 +104,7 @@ def forest(
     labels), top.png and oblique.png. Example: nbvplan forest --seed 1 --out forest1/
     """
     from nbvplan.camera import Camera
+    from nbvplan.camera_presets import camera_preset
     from nbvplan.io.atomic import ensure_writable_dir
     from nbvplan.io.cameras import CameraFile, CameraRecord, write_camera_file
     from nbvplan.io.forest_files import write_forest, write_png
@@ -111,9 +116,12 @@ def forest(
     config = _forest_config(targets, trees_per_ha, relief, crowns, crown_base)
     with option_errors(FOREST_OPTION_NAMES):
         check_integer("seed", seed, 0)
+        if camera != "default":
+            camera_preset(camera)
         out_dir = ensure_writable_dir(out)
         generated = generate_forest(config, np.random.default_rng(seed))
-        intrinsics = default_intrinsics()
+        intrinsics = (default_intrinsics() if camera == "default"
+                      else camera_preset(camera).intrinsics())
         initial = initial_nadir_cameras(generated, intrinsics, altitude)
     written = write_forest(out_dir, generated, seed)
     write_camera_file(out_dir / "cameras.json", CameraFile(
@@ -122,11 +130,12 @@ def forest(
     write_ply(out_dir / "reconstruction.ply", reconstruction.vertices_m, reconstruction.faces)
     x0, y0, x1, y1 = generated.area_m
     centre = ((x0 + x1) / 2, (y0 + y1) / 2)
+    picture = default_intrinsics().scaled(1.5)  # the overview pictures, whatever the camera
     top_height = float(generated.scene.bounds_m[1, 2])
     views = {"top.png": Camera((centre[0], centre[1], top_height + 1.2 * (x1 - x0)), -90, 0,
-                               intrinsics.scaled(1.5)),
+                               picture),
              "oblique.png": Camera((centre[0], y0 - 0.8 * (y1 - y0), top_height + 0.6 * (x1 - x0)),
-                                   -35, 0, intrinsics.scaled(1.5))}
+                                   -35, 0, picture)}
     scene = generated.scene_with_targets()
     for name, camera in views.items():
         write_png(out_dir / name, render(scene, camera, generated.face_target_ids()).rgb)
@@ -230,6 +239,7 @@ def simulate(
         "detected when one view shows at least this many pixels along its longest visible "
         "extent (1 = the paper's one pixel; 4, 15, 25 = the Johnson criteria's detect, "
         "recognise, identify).")] = ",".join(str(e) for e in STUDY_DEFAULTS.detect_extent_px),
+    camera: CameraOption = STUDY_DEFAULTS.camera,
     trees_per_ha: TreesOption = FOREST_DEFAULTS.trees_per_hectare,
     relief: ReliefOption = FOREST_DEFAULTS.terrain_relief_m,
     crowns: CrownsOption = Crowns.mixed,
@@ -261,7 +271,7 @@ def simulate(
             _study_config(runs, views, _parse_methods(fitness), population, generations, seed,
                           exact),
             models=_parse_list(model), reconstruction_canopy=canopy, forest=forest_config,
-            detect_extent_px=_parse_extents(detect_extent))
+            detect_extent_px=_parse_extents(detect_extent), camera=camera)
         if jobs is not None:
             check_integer("jobs", jobs, 1)
     command = "nbvplan simulate " + " ".join(a for a in sys.argv[2:] if a != "--resume") \

@@ -10,8 +10,7 @@ from pathlib import Path
 from nbvplan.camera import Camera
 from nbvplan.errors import InputError
 from nbvplan.io.atomic import write_text_atomic
-from nbvplan.sim.forest import default_intrinsics
-from nbvplan.sim.study import MethodResult, RunResult, StudyConfig, summarize
+from nbvplan.sim.study import MethodResult, RunResult, StudyConfig, study_intrinsics, summarize
 
 SUMMARY_VIEWS = (0, 5, 10, 20)
 
@@ -31,7 +30,7 @@ def _config_json(config: StudyConfig) -> dict:
     return json.loads(json.dumps({
         "runs": config.runs, "views": config.views, "methods": list(config.methods),
         "models": list(config.models), "reconstruction_canopy": config.reconstruction_canopy,
-        "detect_extent_px": list(config.detect_extent_px),
+        "detect_extent_px": list(config.detect_extent_px), "camera": config.camera,
         "seed": config.seed, "nadir_altitude_m": config.nadir_altitude_m,
         "pitch_range_deg": list(config.pitch_range_deg), "area_margin_m": config.area_margin_m,
         "resolution_scale": config.resolution_scale, "exact": config.exact,
@@ -92,7 +91,7 @@ def read_results_json(path: str | Path, config: StudyConfig) -> list[RunResult]:
     if not isinstance(payload, dict) or payload.get("config") != _config_json(config):
         raise InputError(source, "config", "written by a study with other options; resume "
                          "with the same ones, or run without --resume to start over")
-    intrinsics = default_intrinsics()
+    intrinsics = study_intrinsics(config)
     try:
         return [_run_from_json(entry, intrinsics) for entry in payload["runs"]]
     except (KeyError, TypeError, ValueError, InputError) as exc:

@@ -16,7 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from nbvplan.camera import Camera
+from nbvplan.camera import Camera, Intrinsics
+from nbvplan.camera_presets import camera_preset
 from nbvplan.checks import check_choice, check_integer
 from nbvplan.errors import InputError
 from nbvplan.ground import estimate_ground
@@ -82,6 +83,10 @@ class StudyConfig:
     models: tuple[str, ...] = ("truth",)
     """What the planned methods plan on, each of :data:`MODEL_KINDS` (baselines plan on
     nothing and run once)."""
+    camera: str = "default"
+    """The camera every view of the study flies: ``default`` (the simulator's 640 x 480,
+    70 degrees) or a :data:`~nbvplan.camera_presets.PRESETS` name. A thermal preset renders the
+    same geometry (no heat model is simulated) at its own image size and field of view."""
     detect_extent_px: tuple[int, ...] = (1,)
     """Detection criteria, in pixels along a target's longest visible extent in one view: 1 is
     the paper's rule (one pixel), 4, 15 and 25 are the Johnson criteria's detect, recognise and
@@ -124,6 +129,8 @@ class StudyConfig:
         for model in self.models:
             check_choice("models", model, MODEL_KINDS)
         check_choice("reconstruction_canopy", self.reconstruction_canopy, ("mesh", "slab"))
+        if self.camera != "default":
+            camera_preset(self.camera)
         extents = self.detect_extent_px
         if (not isinstance(extents, tuple) or not extents
                 or tuple(sorted(set(extents))) != extents):
@@ -183,6 +190,12 @@ class RunResult:
     """(36, n_targets) longest visible extent in pixels of each target in each initial camera."""
 
 
+def study_intrinsics(config: StudyConfig) -> Intrinsics:
+    """The intrinsics of the study's camera."""
+    return default_intrinsics() if config.camera == "default" else camera_preset(
+        config.camera).intrinsics()
+
+
 def run_seeds(config: StudyConfig) -> list[np.random.SeedSequence]:
     """One independent seed sequence per run, all from ``config.seed``."""
     return np.random.SeedSequence(config.seed).spawn(config.runs)
@@ -209,7 +222,7 @@ def run_once(config: StudyConfig, run: int, n_threads: int | None = 1,
     seeds = run_seeds(config)[run].spawn(1 + len(ALL_METHODS))
     forest = generate_forest(config.forest, np.random.default_rng(seeds[0]))
     method_seeds = dict(zip(ALL_METHODS, seeds[1:], strict=True))
-    intrinsics = default_intrinsics()
+    intrinsics = study_intrinsics(config)
     initial = initial_nadir_cameras(forest, intrinsics, config.nadir_altitude_m)
     x0, y0, x1, y1 = forest.area_m
     margin = config.area_margin_m
