@@ -138,10 +138,12 @@ def test_simulate_on_the_reconstruction_of_a_conifer_forest(tmp_path):
     out = tmp_path / "study"
     result = run("simulate", "--runs", 1, "--views", 2, "--fitness", "ground-visibility,random",
                  "--model", "truth,reconstruction", "--crowns", "conifer", "--crown-base",
-                 "high", "--relief", 2, "--detect-extent", "1,4,25", "--population", 6,
+                 "high", "--relief", 2, "--detect-extent", "1,4,25", "--pose-noise", "2,1.5",
+                 "--population", 6,
                  "--generations", 1, "--out", out)
     assert result.exit_code == 0, result.output
-    assert "| E = 1 | E = 4 | E = 25 |" in (out / "summary.md").read_text()
+    summary = (out / "summary.md").read_text()
+    assert "| E = 1 | E = 4 | E = 25 |" in summary and "as flown" in summary
     data = json.loads((out / "results.json").read_text())
     assert data["config"]["models"] == ["truth", "reconstruction"]
     assert data["config"]["forest"]["crown_shape_weights"] == [0.0, 1.0, 0.0]

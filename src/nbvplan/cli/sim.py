@@ -32,6 +32,7 @@ from nbvplan.cli.common import (
     handles_input_errors,
     option_errors,
     out_console,
+    parse_numbers,
     progress_bars,
     warnings_as_lines,
 )
@@ -47,7 +48,8 @@ EVOLUTION_DEFAULTS = EvolutionConfig()
 FOREST_OPTION_NAMES = {"n_targets": "--targets", "terrain_relief_m": "--relief",
                        "trees_per_hectare": "--trees-per-ha", "altitude_m": "--altitude"}
 STUDY_OPTION_NAMES = {"methods": "--fitness", "models": "--model",
-                      "reconstruction_canopy": "--canopy", "detect_extent_px": "--detect-extent"}
+                      "reconstruction_canopy": "--canopy", "detect_extent_px": "--detect-extent",
+                      "pose_noise": "--pose-noise"}
 DEMO_METHODS = ("visibility", "geometry", "ground-visibility", "random", "nadir",
                 "oblique-grid")
 """The demo's methods: both fitnesses, J_v on the ground, and the three baselines."""
@@ -240,6 +242,10 @@ def simulate(
         "extent (1 = the paper's one pixel; 4, 15, 25 = the Johnson criteria's detect, "
         "recognise, identify).")] = ",".join(str(e) for e in STUDY_DEFAULTS.detect_extent_px),
     camera: CameraOption = STUDY_DEFAULTS.camera,
+    pose_noise: Annotated[str | None, typer.Option(
+        "--pose-noise", help="SIGMA_M,SIGMA_DEG: also judge the views as a drone flies them, "
+        "each pose off by Gaussian errors (x, y: SIGMA_M; z: half of it; gimbal pitch and "
+        "heading: SIGMA_DEG), the same errors for every method's k-th view.")] = None,
     trees_per_ha: TreesOption = FOREST_DEFAULTS.trees_per_hectare,
     relief: ReliefOption = FOREST_DEFAULTS.terrain_relief_m,
     crowns: CrownsOption = Crowns.mixed,
@@ -271,7 +277,8 @@ def simulate(
             _study_config(runs, views, _parse_methods(fitness), population, generations, seed,
                           exact),
             models=_parse_list(model), reconstruction_canopy=canopy, forest=forest_config,
-            detect_extent_px=_parse_extents(detect_extent), camera=camera)
+            detect_extent_px=_parse_extents(detect_extent), camera=camera,
+            pose_noise=parse_numbers(pose_noise, 2, "--pose-noise"))
         if jobs is not None:
             check_integer("jobs", jobs, 1)
     command = "nbvplan simulate " + " ".join(a for a in sys.argv[2:] if a != "--resume") \

@@ -7,6 +7,8 @@ from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
 
+import numpy as np
+
 from nbvplan.camera import Camera
 from nbvplan.errors import InputError
 from nbvplan.io.atomic import write_text_atomic
@@ -31,6 +33,7 @@ def _config_json(config: StudyConfig) -> dict:
         "runs": config.runs, "views": config.views, "methods": list(config.methods),
         "models": list(config.models), "reconstruction_canopy": config.reconstruction_canopy,
         "detect_extent_px": list(config.detect_extent_px), "camera": config.camera,
+        "pose_noise": None if config.pose_noise is None else list(config.pose_noise),
         "seed": config.seed, "nadir_altitude_m": config.nadir_altitude_m,
         "pitch_range_deg": list(config.pitch_range_deg), "area_margin_m": config.area_margin_m,
         "resolution_scale": config.resolution_scale, "exact": config.exact,
@@ -57,6 +60,7 @@ def study_json(config: StudyConfig, results: Sequence[RunResult], wall_s: float 
                 "pixels_per_camera": [list(row) for row in m.pixels_per_camera],
                 "extents_per_camera": [list(row) for row in m.extents_per_camera],
                 "targets_detected": {str(e): list(v) for e, v in m.targets_detected.items()},
+                "targets_seen_flown": list(m.targets_seen_flown),
             } for name, m in r.methods.items()},
         } for r in results],
         "summary": {method: {str(v): {"mean": mean, "min": lo, "max": hi}
@@ -154,7 +158,8 @@ def _run_from_json(entry: dict, intrinsics) -> RunResult:
         seconds=float(m["seconds"]), pixels_per_camera=rows(m["pixels_per_camera"]),
         extents_per_camera=extent_rows(m["extents_per_camera"]),
         targets_detected={int(e): tuple(int(v) for v in counts)
-                          for e, counts in m["targets_detected"].items()})
+                          for e, counts in m["targets_detected"].items()},
+        targets_seen_flown=tuple(int(v) for v in m["targets_seen_flown"]))
         for name, m in entry["methods"].items()}
     return RunResult(run=int(entry["run"]), initial=cameras(entry["initial_cameras"]),
                      initial_pixels=rows(entry["initial_pixels"]), methods=methods,
@@ -195,6 +200,17 @@ def summary_markdown(config: StudyConfig, results: Sequence[RunResult],
             cells = [sum(r.methods[method].targets_detected[e][-1] for r in results)
                      / len(results) for e in config.detect_extent_px]
             lines.append(f"| {method} | " + " | ".join(f"{c:.1f}" for c in cells) + " |")
+    if config.pose_noise is not None and results:
+        sigma_m, sigma_deg = config.pose_noise
+        lines += ["", f"Targets seen after {config.views} added views, as planned and as flown "
+                  f"with pose errors of {sigma_m:g} m and {sigma_deg:g} degrees (mean "
+                  "[min, max] over runs):", "", "| method | as planned | as flown | lost |",
+                  "|---|---|---|---|"]
+        for method in results[0].methods:
+            planned = np.array([r.methods[method].targets_seen[-1] for r in results])
+            flown = np.array([r.methods[method].targets_seen_flown[-1] for r in results])
+            lines.append(f"| {method} | {planned.mean():.1f} | {flown.mean():.1f} "
+                         f"[{flown.min()}, {flown.max()}] | {(planned - flown).mean():.1f} |")
     lines += ["", "Target pixels summed over all cameras and targets after "
               f"{config.views} added views (mean over runs):", ""]
     lines += ["| method | pixels |", "|---|---|"]

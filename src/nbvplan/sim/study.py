@@ -18,7 +18,7 @@ import numpy as np
 
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.camera_presets import camera_preset
-from nbvplan.checks import check_choice, check_integer
+from nbvplan.checks import check_choice, check_integer, check_numbers
 from nbvplan.errors import InputError
 from nbvplan.ground import estimate_ground
 from nbvplan.optimize import EvolutionConfig
@@ -83,6 +83,10 @@ class StudyConfig:
     models: tuple[str, ...] = ("truth",)
     """What the planned methods plan on, each of :data:`MODEL_KINDS` (baselines plan on
     nothing and run once)."""
+    pose_noise: tuple[float, float] | None = None
+    """(sigma_m, sigma_deg): also judge every method's views as a drone would fly them, each
+    pose off by :func:`perturbed_poses` (a consumer drone: about 1-3 m and 1-2 degrees); None:
+    only as planned."""
     camera: str = "default"
     """The camera every view of the study flies: ``default`` (the simulator's 640 x 480,
     70 degrees) or a :data:`~nbvplan.camera_presets.PRESETS` name. A thermal preset renders the
@@ -131,6 +135,9 @@ class StudyConfig:
         check_choice("reconstruction_canopy", self.reconstruction_canopy, ("mesh", "slab"))
         if self.camera != "default":
             camera_preset(self.camera)
+        if self.pose_noise is not None:
+            sigma_m, sigma_deg = check_numbers("pose_noise", self.pose_noise, 2, 0.0, 100.0)
+            object.__setattr__(self, "pose_noise", (sigma_m, sigma_deg))
         extents = self.detect_extent_px
         if (not isinstance(extents, tuple) or not extents
                 or tuple(sorted(set(extents))) != extents):
@@ -168,6 +175,8 @@ class MethodResult:
     extents_per_camera: tuple[tuple[float, ...], ...] = ()
     """(V, n_targets) longest extent in pixels of what each added view sees of each target
     (:func:`nbvplan.sim.render.pixel_extent`; 0 where it sees none), to 0.1 pixel."""
+    targets_seen_flown: tuple[int, ...] = ()
+    """With ``StudyConfig.pose_noise``: ``targets_seen`` of the views as flown (perturbed)."""
     targets_detected: dict[int, tuple[int, ...]] = field(default_factory=dict)
     """Per detection extent E of the study: targets seen in at least one camera with at least E
     pixels along their longest visible extent (one view, not summed over views), after 0, 1,
@@ -223,6 +232,9 @@ def run_once(config: StudyConfig, run: int, n_threads: int | None = 1,
     forest = generate_forest(config.forest, np.random.default_rng(seeds[0]))
     method_seeds = dict(zip(ALL_METHODS, seeds[1:], strict=True))
     intrinsics = study_intrinsics(config)
+    # The same pose errors for every method's k-th view: the methods face the same wind.
+    noise = (None if config.pose_noise is None else
+             np.random.default_rng(seeds[0].spawn(1)[0]).standard_normal((config.views, 5)))
     initial = initial_nadir_cameras(forest, intrinsics, config.nadir_altitude_m)
     x0, y0, x1, y1 = forest.area_m
     margin = config.area_margin_m
@@ -272,11 +284,16 @@ def run_once(config: StudyConfig, run: int, n_threads: int | None = 1,
                                                          config.resolution_scale,
                                                          with_extents=True)
             seen, pixels = cumulative_detection(initial_pixels, added_pixels)
+            flown: tuple[int, ...] = ()
+            if noise is not None:
+                flown_cameras = perturbed_poses(cameras, noise, *config.pose_noise)
+                flown = cumulative_detection(initial_pixels, detect_targets(
+                    forest, flown_cameras, config.resolution_scale))[0]
             results[name] = MethodResult(
                 method=name, cameras=tuple(cameras), targets_seen=seen, target_pixels=pixels,
                 fitness=fitness, histories=histories, seconds=seconds,
                 pixels_per_camera=tuple(tuple(int(p) for p in row) for row in added_pixels),
-                extents_per_camera=_tenths(added_extents),
+                extents_per_camera=_tenths(added_extents), targets_seen_flown=flown,
                 targets_detected={e: cumulative_extent_detection(initial_extents,
                                                                  added_extents, e)
                                   for e in config.detect_extent_px})
@@ -319,6 +336,34 @@ def cumulative_detection(initial_pixels: np.ndarray, added_pixels: np.ndarray
         seen_counts.append(int(seen.sum()))
         pixel_counts.append(total)
     return tuple(seen_counts), tuple(pixel_counts)
+
+
+VERTICAL_NOISE_SHARE = 0.5
+"""The vertical position error's standard deviation as a share of the horizontal one: a
+barometer holds height better than GNSS holds position."""
+
+
+def perturbed_poses(cameras: Sequence[Camera], noise: np.ndarray, sigma_m: float,
+                    sigma_deg: float) -> list[Camera]:
+    """The poses a drone flies when told ``cameras``: the noise model of the pose-error study.
+
+    Each camera's position is off by independent Gaussian errors of ``sigma_m`` along x and y
+    and ``VERTICAL_NOISE_SHARE * sigma_m`` along z, its gimbal pitch and its heading by
+    ``sigma_deg`` each (pitch clipped to [-90, 90]); roll stays 0.
+
+    Parameters
+    ----------
+    noise : (>= len(cameras), 5) standard normal draws, one row per camera:
+        x, y, z, pitch, yaw
+    """
+    flown = []
+    for camera, row in zip(cameras, np.asarray(noise), strict=False):
+        offset = np.array([row[0], row[1], VERTICAL_NOISE_SHARE * row[2]]) * sigma_m
+        pitch = float(np.clip(camera.pitch_deg + sigma_deg * row[3], -90.0, 90.0))
+        yaw = float((camera.yaw_deg + sigma_deg * row[4]) % 360.0)
+        flown.append(Camera(np.add(camera.position_m, offset), pitch, yaw, camera.intrinsics,
+                            camera.name))
+    return flown
 
 
 def cumulative_extent_detection(initial_extents: np.ndarray, added_extents: np.ndarray,
