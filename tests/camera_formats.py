@@ -13,8 +13,8 @@ import struct
 from dataclasses import dataclass
 from pathlib import Path
 
+import geodesy
 import numpy as np
-import pymap3d
 import pytest
 from PIL import ExifTags, Image
 
@@ -200,8 +200,8 @@ def write_metashape(path: Path, poses: list[Pose], *, chunk_scale: float = 1.0,
         center = pose.center_w
         if ecef_origin is not None:
             lat0, lon0, h0 = ecef_origin
-            center = np.array(pymap3d.enu2ecef(*center, lat0, lon0, h0))
-            world_from_cam = np.column_stack([pymap3d.enu2uvw(*column, lat0, lon0)
+            center = np.array(geodesy.enu2ecef(*center, lat0, lon0, h0))
+            world_from_cam = np.column_stack([geodesy.enu2uvw(*column, lat0, lon0)
                                               for column in world_from_cam.T])
         chunk_from_cam = turn.T @ world_from_cam
         chunk_center = turn.T @ (center - shift) / chunk_scale

@@ -70,6 +70,29 @@ def toy_forest(offset=(0.0, 0.0, 0.0)) -> Scene:
     return Scene.from_arrays(vertices + np.asarray(offset), faces, labels)
 
 
+ROOF_M = (8.0, 6.0, 12.0, 12.0)
+"""(x0, y0, x1, y1) of the roof in :func:`roof_over_ground`: 4 m x 6 m = 24 m2 of ground that a
+camera high above cannot see."""
+
+
+def roof_over_ground() -> Scene:
+    """The hand-computable case of the GIS layers: a 20 m x 20 m ground (labelled ground) with
+    its vertices at the centres of 0.5 m cells (0.25 .. 19.75 m), under a thin roof over
+    :data:`ROOF_M` at 0.4-0.5 m; seen from :func:`camera_above_roof`, exactly the 96 cells under
+    the roof are unseen."""
+    x0, y0, x1, y1 = ROOF_M
+    vertices, faces, labels = combine((*grid_plane(0.25, 0.25, 19.75, 19.75, 0.5),
+                                       FaceLabel.GROUND),
+                                      (*box((x0, y0, 0.4), (x1, y1, 0.5)), FaceLabel.TRUNK))
+    return Scene.from_arrays(vertices, faces, labels)
+
+
+def camera_above_roof(name: str = "above") -> Camera:
+    """A nadir camera 100 m over the centre of :func:`roof_over_ground`, seeing all its ground
+    but what the roof hides."""
+    return Camera((10.0, 10.0, 100.0), -90.0, 0.0, Intrinsics.from_hfov(640, 480, 30.0), name)
+
+
 @pytest.fixture
 def intrinsics() -> Intrinsics:
     return Intrinsics.from_hfov(160, 120, 70.0)

@@ -1,6 +1,6 @@
 """``nbvplan cameras convert`` end to end: photos and a COLMAP model in, our camera file out."""
 
-import pymap3d
+import geodesy
 import pytest
 from camera_formats import dji_attributes, dji_xmp, pose_of, write_colmap_text, write_dji_jpeg
 from typer.testing import CliRunner
@@ -23,7 +23,7 @@ def photos(tmp_path):
     folder.mkdir()
     for name, (east, north, up), pitch, yaw in [("DJI_0001.JPG", (0, 0, 40), -90, 0),
                                                 ("DJI_0002.JPG", (30, 5, 42), -45, 90)]:
-        lat, lon, alt = pymap3d.enu2geodetic(east, north, up, *ORIGIN)
+        lat, lon, alt = geodesy.enu2geodetic(east, north, up, *ORIGIN)
         values = dji_attributes(lat, lon, alt, pitch, yaw, CalibratedFocalLength="50")
         write_dji_jpeg(folder / name, dji_xmp(values))
     no_gps = {k: v for k, v in dji_attributes(0, 0, 0, -90, 0).items()

@@ -5,7 +5,7 @@ import io
 import json
 import zipfile
 
-import pymap3d
+import geodesy
 import pytest
 from conftest import toy_forest
 from defusedxml import ElementTree
@@ -65,7 +65,7 @@ def test_qgc_export_flies_every_planned_view_once(plan, tmp_path):
     assert "route: 4 views" in result.output and "saved" in result.output
     assert "home: (5.00, 5.00, 0.00) m, below the first initial camera" in result.output
     assert "MNT_MODE_IN" in result.output
-    lat, lon, _ = pymap3d.enu2geodetic(5.0, 5.0, 0.0, ORIGIN.lat_deg, ORIGIN.lon_deg,
+    lat, lon, _ = geodesy.enu2geodetic(5.0, 5.0, 0.0, ORIGIN.lat_deg, ORIGIN.lon_deg,
                                        ORIGIN.alt_m)
     assert f"launch at home ({lat:.7f}, {lon:.7f})" in result.output
     items = json.loads(out.read_text())["mission"]["items"]
@@ -75,7 +75,7 @@ def test_qgc_export_flies_every_planned_view_once(plan, tmp_path):
     assert len(views) == 4
     by_step = {}
     for step, (x, y, z), pitch, yaw, _, _ in PLANNED:
-        lat, lon, _ = pymap3d.enu2geodetic(x, y, z, ORIGIN.lat_deg, ORIGIN.lon_deg, ORIGIN.alt_m)
+        lat, lon, _ = geodesy.enu2geodetic(x, y, z, ORIGIN.lat_deg, ORIGIN.lon_deg, ORIGIN.alt_m)
         by_step[step] = (lat, lon, z, yaw % 360, pitch)
     matched = set()
     for gimbal, params in views:
@@ -83,7 +83,8 @@ def test_qgc_export_flies_every_planned_view_once(plan, tmp_path):
                     if abs(params[4] - lat) < 1e-6 and abs(params[5] - lon) < 1e-6)
         _, _, z, heading, pitch = by_step[step]
         assert params[6] == pytest.approx(z, abs=1e-3)
-        assert params[3] == heading and gimbal["params"][0] == pitch
+        # Within 30 m of the origin true north is 1e-4 degrees off the frame's +y.
+        assert params[3] == pytest.approx(heading, abs=1e-3) and gimbal["params"][0] == pitch
         matched.add(step)
     assert matched == {1, 2, 3, 4}
 
@@ -251,7 +252,7 @@ def test_with_a_mesh_home_is_the_ground_below_the_first_initial_camera(tmp_path,
     assert "home: (10.00, 10.00, 0.00) m, the mesh's lowest surface below the first initial " \
         "camera init_0" in result.output
     plan_json = json.loads(out.read_text())["mission"]
-    _, _, home_h = pymap3d.enu2geodetic(10.0, 10.0, 0.0, ORIGIN.lat_deg, ORIGIN.lon_deg,
+    _, _, home_h = geodesy.enu2geodetic(10.0, 10.0, 0.0, ORIGIN.lat_deg, ORIGIN.lon_deg,
                                         ORIGIN.alt_m)
     assert plan_json["plannedHomePosition"][2] == pytest.approx(home_h, abs=1e-3)
     # --home X,Y takes its height from the mesh.

@@ -4,8 +4,8 @@ ranks the oblique photos that look under the crowns above nadir photos the grid 
 import csv
 import math
 
+import geodesy
 import numpy as np
-import pymap3d
 from camera_formats import dji_attributes, dji_xmp, write_dji_jpeg
 from conftest import run
 
@@ -18,7 +18,7 @@ PHOTO_SIZE = (64, 48)
 
 
 def write_photo(path, position_m, pitch_deg, yaw_deg, hfov_deg):
-    lat, lon, height = pymap3d.enu2geodetic(*position_m, ORIGIN.lat_deg, ORIGIN.lon_deg,
+    lat, lon, height = geodesy.enu2geodetic(*position_m, ORIGIN.lat_deg, ORIGIN.lon_deg,
                                             ORIGIN.alt_m)
     width, image_height = PHOTO_SIZE
     focal_px = width / 2 / math.tan(math.radians(hfov_deg) / 2)
@@ -74,11 +74,10 @@ def test_select_prefers_oblique_photos_to_redundant_nadir_ones(tmp_path):
 def test_photos_next_to_an_opendronemap_mesh_land_in_its_utm_grid_frame(tmp_path):
     from conftest import grid_plane
 
-    from nbvplan.io.camera_conversion import UtmGridFrame
     from nbvplan.io.cameras import read_camera_file
+    from nbvplan.io.frames import MeshFrame
 
-    frame = UtmGridFrame(zone=32, north=True, easting_offset_m=424000.0,
-                         northing_offset_m=5207000.0)
+    frame = MeshFrame.projected("EPSG:32632", (424000.0, 5207000.0))
     (tmp_path / "odm_georeferencing").mkdir()
     (tmp_path / "odm_georeferencing" / "coords.txt").write_text("WGS84 UTM 32N\n424000 5207000\n")
     photos = tmp_path / "images"
@@ -89,7 +88,13 @@ def test_photos_next_to_an_opendronemap_mesh_land_in_its_utm_grid_frame(tmp_path
                                      CalibratedOpticalCenterX="32",
                                      CalibratedOpticalCenterY="24"))
         write_dji_jpeg(photos / f"DJI_{i:04d}.JPG", xmp, size=PHOTO_SIZE)
-    positions, headings = frame.from_geodetic(*np.transpose(spots), [530.0, 530.0], [0.0, 0.0])
+    import pyproj
+
+    lat, lon = np.transpose(spots)
+    easting, northing = pyproj.Transformer.from_crs(
+        "EPSG:4326", "EPSG:32632", always_xy=True).transform(lon, lat)
+    positions = np.column_stack([easting - 424000.0, northing - 5207000.0, [530.0, 530.0]])
+    headings = -np.asarray(pyproj.Proj("EPSG:32632").get_factors(lon, lat).meridian_convergence)
     centre = positions[:, :2].mean(axis=0)
     (tmp_path / "odm_texturing").mkdir()
     mesh = tmp_path / "odm_texturing" / "odm_textured_model_geo.ply"
@@ -100,8 +105,9 @@ def test_photos_next_to_an_opendronemap_mesh_land_in_its_utm_grid_frame(tmp_path
     result = run("plan", mesh, "--cameras", photos, "--views", 1, "--population", 6,
                  "--generations", 1, "--out", out)
     assert result.exit_code == 0, result.output
-    initial = [r.camera for r in read_camera_file(out / "plan.json").cameras
-               if r.role == "initial"]
+    plan = read_camera_file(out / "plan.json")
+    assert plan.frame == frame  # recorded, so that export finds it
+    initial = [r.camera for r in plan.cameras if r.role == "initial"]
     np.testing.assert_allclose([c.position_m for c in initial], positions, atol=1e-6)
-    np.testing.assert_allclose([c.yaw_deg for c in initial], headings, atol=1e-9)
+    np.testing.assert_allclose([c.yaw_deg for c in initial], headings, atol=1e-7)
     assert abs(headings[0]) > 0.3  # grid north is not true north here: the turn was applied

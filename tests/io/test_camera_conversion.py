@@ -1,11 +1,10 @@
-"""What the camera readers share: rotations, roll, the camera file, UTM and ODM's grid frame;
-and every format agreeing on the same cameras."""
+"""What the camera readers share: rotations, roll, the camera file; and every format agreeing
+on the same cameras (the frames themselves: test_frames.py)."""
 
 import math
 import warnings
 
 import numpy as np
-import pymap3d
 import pytest
 from camera_formats import (
     pose_of,
@@ -20,20 +19,13 @@ from nbvplan.camera import Camera, Intrinsics, rotation_cam_from_world
 from nbvplan.errors import InputError
 from nbvplan.io.camera_conversion import (
     CameraConversionWarning,
-    EnuFrame,
     SkippedCameraWarning,
-    UtmGridFrame,
     camera_file_from,
-    ecef_from_enu,
-    geodetic_from_utm,
     nearest_rotation,
-    read_odm_georeference,
     roll_free_camera,
     rotation_from_axis_angle,
     rotation_from_quaternion,
-    utm_from_geodetic,
 )
-from nbvplan.io.cameras import GeoOrigin
 from nbvplan.io.colmap import read_colmap
 from nbvplan.io.metashape import read_metashape
 from nbvplan.io.nerf import read_nerf
@@ -164,132 +156,3 @@ def test_camera_file_takes_the_most_common_intrinsics_and_skips_repeated_names()
         camera_file_from(cameras[:1], "planned", None, "src")
     with pytest.raises(InputError, match="src: cameras: no usable camera"):
         camera_file_from([], "initial", None, "src")
-
-
-# --- UTM ------------------------------------------------------------------------------------
-
-# Published values (the `utm` package's tests), rounded to the metre.
-KNOWN_UTM = [
-    ((50.77535, 6.08389), (294409, 5628898, 32, True)),      # Aachen
-    ((40.71435, -74.00597), (583960, 4507523, 18, True)),    # New York
-    ((-41.28646, 174.77624), (313784, 5427057, 60, False)),  # Wellington
-    ((-33.92487, 18.42406), (261878, 6243186, 34, False)),   # Cape Town
-    ((64.83778, -147.71639), (466013, 7190568, 6, True)),    # Fairbanks
-    ((56.79680, -5.00601), (377486, 6296562, 30, True)),     # Ben Nevis
-]
-
-
-@pytest.mark.parametrize("latlon, utm", KNOWN_UTM)
-def test_utm_matches_published_coordinates(latlon, utm):
-    easting, northing, zone, north = utm
-    frame = UtmGridFrame(zone, north, 0.0, 0.0)
-    x, y = frame.grid_from_geodetic(*latlon)
-    assert (x, y) == pytest.approx((easting, northing), abs=0.5)
-    lat, lon = frame.geodetic_from_grid(x, y)
-    assert (lat, lon) == pytest.approx(latlon, abs=1e-10)
-
-
-def test_utm_northing_on_the_central_meridian_is_the_scaled_meridian_arc():
-    a, f = 6378137.0, 1 / 298.257223563
-    e2 = f * (2 - f)
-    for lat_deg in (1.0, 30.0, 47.5, 80.0):
-        phi = np.linspace(0.0, math.radians(lat_deg), 20001)
-        radius = a * (1 - e2) / (1 - e2 * np.sin(phi) ** 2) ** 1.5
-        arc = float(np.sum((radius[1:] + radius[:-1]) / 2 * np.diff(phi)))  # trapezoids
-        easting, northing = utm_from_geodetic(lat_deg, 9.0, 9.0)
-        assert easting == pytest.approx(500000.0, abs=1e-9)
-        assert northing == pytest.approx(0.9996 * arc, abs=1e-4)
-
-
-def test_utm_round_trips_across_a_zone_in_both_hemispheres():
-    rng = np.random.default_rng(5)
-    lat, lon = rng.uniform(-80, 84, 500), rng.uniform(-3.5, 3.5, 500)
-    for north in (True, False):
-        easting, northing = utm_from_geodetic(lat, lon, 0.0, north)
-        back_lat, back_lon = geodetic_from_utm(easting, northing, 0.0, north)
-        assert np.abs(back_lat - lat).max() < 1e-10
-        assert np.abs(back_lon - lon).max() < 1e-10
-
-
-def test_grid_frame_positions_and_headings_match_a_direct_conversion():
-    """Cameras ENU about a reference -> ODM's grid, checked against pymap3d + the projection."""
-    reference = GeoOrigin(47.3712, 10.2, 420.0)  # 1.2 deg east of zone 32's central meridian
-    reference_lla = (reference.lat_deg, reference.lon_deg, reference.alt_m)
-    frame = UtmGridFrame(32, True, 590000.0, 5247000.0)
-    cameras = [Camera((300.0, -200.0, 60.0), -35.0, 70.0, K, "a"),
-               Camera((-150.0, 400.0, 45.0), -90.0, 0.0, K, "b")]
-    centers = np.array([c.position_m for c in cameras])
-    rotations = np.array([c.rotation_cam_from_world.T for c in cameras])
-    grid_centers, grid_rotations = frame.from_ecef(*ecef_from_enu(centers, rotations, reference))
-    for camera, center, rotation in zip(cameras, grid_centers, grid_rotations, strict=True):
-        lat, lon, height = pymap3d.enu2geodetic(*camera.position_m, *reference_lla)
-        x, y = frame.grid_from_geodetic(lat, lon)
-        assert center == pytest.approx([x, y, height], abs=1e-6)
-
-        def in_local_enu(vector_w, camera=camera, here=(lat, lon, height)):
-            """A direction in the reference's ENU -> the same in ENU at the camera."""
-            tip = pymap3d.enu2geodetic(*(camera.center_w + 10.0 * vector_w), *reference_lla)
-            return np.array(pymap3d.geodetic2enu(*tip, *here)) / 10.0
-
-        forward_grid = rotation[:, 2]
-        assert forward_grid[2] == pytest.approx(in_local_enu(camera.forward_w)[2], abs=1e-9)
-        # The heading: of the view, or at nadir of the image's top (-down).
-        nadir = camera.pitch_deg < -89.0
-        vector_w = -camera.rotation_cam_from_world[1] if nadir else camera.forward_w
-        local = in_local_enu(vector_w)[:2]
-        east, north = local / np.linalg.norm(local)  # one metre of it, put on the map
-        step_lat, step_lon, _ = pymap3d.enu2geodetic(east, north, 0.0, lat, lon, height)
-        x1, y1 = frame.grid_from_geodetic(step_lat, step_lon)
-        grid_vector = -rotation[:, 1] if nadir else forward_grid
-        got_heading = math.atan2(grid_vector[0], grid_vector[1])
-        assert math.remainder(got_heading - math.atan2(x1 - x, y1 - y), 2 * math.pi) == \
-            pytest.approx(0.0, abs=1e-7)
-    # East of the central meridian true north points west of grid north, by about
-    # atan(tan(dlon) sin(lat)): 0.9 degrees here.
-    north_azimuth = math.degrees(frame.grid_azimuth_of_north_rad(47.3712, 10.2))
-    assert -north_azimuth == pytest.approx(math.degrees(math.atan(
-        math.tan(math.radians(1.2)) * math.sin(math.radians(47.3712)))), abs=0.01)
-
-
-def test_enu_frame_carries_cameras_from_one_origin_to_another_exactly():
-    first, second = GeoOrigin(-33.9, 18.4, 10.0), GeoOrigin(-33.901, 18.402, 35.0)
-    camera = Camera((120.0, -80.0, 50.0), -50.0, -140.0, K, "c")
-    centers, rotations = ecef_from_enu([camera.position_m], [camera.rotation_cam_from_world.T],
-                                       first)
-    moved_centers, moved_rotations = EnuFrame(second).from_ecef(centers, rotations)
-    back_centers, back_rotations = EnuFrame(first).from_ecef(
-        *ecef_from_enu(moved_centers, moved_rotations, second))
-    assert back_centers[0] == pytest.approx(camera.position_m, abs=1e-6)
-    assert back_rotations[0] == pytest.approx(camera.rotation_cam_from_world.T, abs=1e-12)
-    expected = pymap3d.geodetic2enu(*pymap3d.enu2geodetic(*camera.position_m, -33.9, 18.4, 10.0),
-                                    -33.901, 18.402, 35.0)
-    assert moved_centers[0] == pytest.approx(expected, abs=1e-6)
-
-
-@pytest.mark.parametrize("text, zone, north", [
-    ("WGS84 UTM 32N\n590000 5247000\n1.0 2.0 3.0\n", 32, True),
-    ("WGS84 UTM 7S\n 400000.5  8800000.25 \n", 7, False),
-    ("EPSG:32733\n0 0\n", 33, False),
-    ("+proj=utm +zone=18 +datum=WGS84 +units=m +no_defs\n583000 4507000\n", 18, True),
-])
-def test_odm_georeference_reads_zone_and_offset(tmp_path, text, zone, north):
-    path = tmp_path / "coords.txt"
-    path.write_text(text)
-    frame = read_odm_georeference(path)
-    assert (frame.zone, frame.north) == (zone, north)
-    offset = [float(v) for v in text.splitlines()[1].split()]
-    assert (frame.easting_offset_m, frame.northing_offset_m) == tuple(offset)
-
-
-@pytest.mark.parametrize("text, field", [
-    ("", "file"), ("WGS84 UTM 32N\n", "file"), ("NAD27 State Plane\n0 0\n", "line 1"),
-    ("WGS84 UTM 61N\n0 0\n", "line 1.zone"), ("WGS84 UTM 32N\nabc def\n", "line 2"),
-    ("WGS84 UTM 32N\n1 nan\n", "line 2"),
-])
-def test_odm_georeference_refuses_what_it_cannot_place(tmp_path, text, field):
-    path = tmp_path / "coords.txt"
-    path.write_text(text)
-    with pytest.raises(InputError) as caught:
-        read_odm_georeference(path)
-    assert caught.value.source == str(path)
-    assert caught.value.field == field

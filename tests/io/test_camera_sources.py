@@ -88,7 +88,7 @@ def test_a_given_origin_is_recorded_or_must_match_our_own_file(sources, tmp_path
     placed = CameraFile(K, (CameraRecord(CAMERAS[0], "initial"),), GeoOrigin(1.0, 2.0, 3.0))
     write_camera_file(tmp_path / "placed.json", placed)
     assert read_cameras(tmp_path / "placed.json", origin=placed.origin) == placed
-    with pytest.raises(InputError, match="placed.json: origin: the file's origin"):
+    with pytest.raises(InputError, match="placed.json: frame: the file's frame"):
         read_cameras(tmp_path / "placed.json", origin=origin)
 
 

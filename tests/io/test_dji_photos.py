@@ -5,7 +5,7 @@ import struct
 import time
 import warnings
 
-import pymap3d
+import geodesy
 import pytest
 from camera_formats import DJI_NAMESPACE, dji_attributes, dji_xmp, write_dji_jpeg
 
@@ -27,7 +27,7 @@ def vars_(origin):
 
 def photo_at(folder, name, east, north, up, pitch, yaw, roll=0.0, **more):
     """A DJI photo taken at a known ENU position about ORIGIN."""
-    lat, lon, alt = pymap3d.enu2geodetic(east, north, up, *vars_(ORIGIN))
+    lat, lon, alt = geodesy.enu2geodetic(east, north, up, *vars_(ORIGIN))
     values = dji_attributes(lat, lon, alt, pitch, yaw, roll, **CALIBRATION)
     values.update(more)
     return write_dji_jpeg(folder / name, dji_xmp(values))
@@ -52,7 +52,7 @@ def test_positions_round_trip_through_lat_lon_and_the_first_photo_is_the_origin(
     # Without an origin, the first photo (in name order) is it.
     own = read_dji_photos(tmp_path)
     assert own.all_cameras()[0].position_m == pytest.approx((0.0, 0.0, 0.0), abs=1e-9)
-    expected = pymap3d.geodetic2enu(*pymap3d.enu2geodetic(35.0, -20.0, 42.0, *vars_(ORIGIN)),
+    expected = geodesy.geodetic2enu(*geodesy.enu2geodetic(35.0, -20.0, 42.0, *vars_(ORIGIN)),
                                     own.origin.lat_deg, own.origin.lon_deg, own.origin.alt_m)
     assert own.all_cameras()[1].position_m == pytest.approx(expected, abs=1e-4)
 
@@ -61,10 +61,11 @@ def test_gimbal_angles_are_the_pose_and_the_flight_angles_are_not(tmp_path):
     photo_at(tmp_path, "a.jpg", 0, 0, 40, -90.0, 0.0)
     photo_at(tmp_path, "b.jpg", 0, 0, 40, -45.0, 90.0)
     nadir, oblique = read_dji_photos(tmp_path).all_cameras()
-    assert -nadir.rotation_cam_from_world[1] == pytest.approx([0, 1, 0])  # image up: north
+    assert -nadir.rotation_cam_from_world[1] == pytest.approx([0, 1, 0], abs=1e-9)  # up: north
     assert nadir.forward_w == pytest.approx([0, 0, -1])
     assert oblique.forward_w == pytest.approx([math.sqrt(0.5), 0, -math.sqrt(0.5)])
-    assert (oblique.pitch_deg, oblique.yaw_deg) == (-45.0, 90.0)
+    assert oblique.pitch_deg == -45.0
+    assert oblique.yaw_deg == pytest.approx(90.0, abs=1e-9)  # at the origin: true north
 
 
 def test_records_keep_the_photo_and_its_relative_altitude_and_round_trip(tmp_path):
@@ -80,7 +81,7 @@ def test_records_keep_the_photo_and_its_relative_altitude_and_round_trip(tmp_pat
 
 
 def test_misspelt_longitude_and_xmp_values_as_elements(tmp_path):
-    lat, lon, alt = pymap3d.enu2geodetic(10.0, 0.0, 30.0, *vars_(ORIGIN))
+    lat, lon, alt = geodesy.enu2geodetic(10.0, 0.0, 30.0, *vars_(ORIGIN))
     values = dji_attributes(lat, lon, alt, -60.0, 45.0, **CALIBRATION)
     values["GpsLongtitude"] = values.pop("GpsLongitude")
     write_dji_jpeg(tmp_path / "misspelt.jpg", dji_xmp(values))
@@ -92,7 +93,9 @@ def test_misspelt_longitude_and_xmp_values_as_elements(tmp_path):
     write_dji_jpeg(tmp_path / "elements.jpg", xmp)
     for camera in read_dji_photos(tmp_path, origin=ORIGIN).all_cameras():
         assert camera.position_m == pytest.approx((10.0, 0.0, 30.0), abs=1e-4), camera.name
-        assert (camera.pitch_deg, camera.yaw_deg) == (-60.0, 45.0)
+        assert camera.pitch_deg == -60.0
+        # 10 m east of the origin, true north is 1e-4 degrees off the frame's +y.
+        assert camera.yaw_deg == pytest.approx(45.0, abs=2e-4)
 
 
 def test_exif_gps_when_the_xmp_has_no_position_in_both_hemispheres(tmp_path):

@@ -1,6 +1,7 @@
-"""Property-based fuzz of every camera-source reader, the ODM geo-reference, checkpoints and
-study results: arbitrary bytes and mutated valid files give a camera file (or a clean result)
-or our InputError, never another exception, a hang or a Python warning turned error."""
+"""Property-based fuzz of every camera-source reader, the ODM geo-reference, search segments
+(GeoJSON, KML), checkpoints and study results: arbitrary bytes and mutated valid files give a
+camera file (or a clean result) or our InputError, never another exception, a hang or a Python
+warning turned error."""
 
 import json
 import tempfile
@@ -24,9 +25,10 @@ from hypothesis import strategies as st
 
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.errors import InputError
-from nbvplan.io.camera_conversion import read_odm_georeference
 from nbvplan.io.camera_sources import read_cameras
 from nbvplan.io.checkpoint import read_checkpoint, write_checkpoint
+from nbvplan.io.frames import MeshFrame, read_odm_georeference
+from nbvplan.io.gis import read_segments
 from nbvplan.io.study_file import read_results_json
 from nbvplan.sim.study import StudyConfig
 
@@ -63,7 +65,26 @@ def valid_sources(folder: Path) -> dict[str, Path]:
         "nerf": write_nerf(folder / "transforms.json", poses),
         "dji": photos / "DJI_0001.JPG",
         "odm-coords": coords,
+        "segments-geojson": _write(folder / "segments.geojson", json.dumps({
+            "type": "FeatureCollection", "features": [{
+                "type": "Feature", "properties": {"title": "A"}, "geometry": {
+                    "type": "Polygon", "coordinates": [SEGMENT_RING]}}]})),
+        "segments-kml": _write(folder / "segments.kml", (
+            '<?xml version="1.0" encoding="UTF-8"?><kml xmlns="http://www.opengis.net/kml/2.2">'
+            "<Document><Placemark><name>A</name><Polygon><outerBoundaryIs><LinearRing>"
+            "<coordinates>" + " ".join(f"{x},{y},0" for x, y in SEGMENT_RING)
+            + "</coordinates></LinearRing></outerBoundaryIs></Polygon></Placemark>"
+            "</Document></kml>")),
     }
+
+
+SEGMENT_RING = [[8.0, 47.0], [8.001, 47.0], [8.001, 47.001], [8.0, 47.001], [8.0, 47.0]]
+GRID = MeshFrame.projected("EPSG:32632", (466000.0, 5205000.0))
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
 
 
 def read_any(kind: str, path: Path) -> None:
@@ -72,6 +93,8 @@ def read_any(kind: str, path: Path) -> None:
         try:
             if kind == "odm-coords":
                 read_odm_georeference(path)
+            elif kind.startswith("segments"):
+                read_segments(path, GRID)
             elif kind == "dji":
                 read_cameras(path.parent)
             elif kind.startswith("colmap"):
@@ -82,7 +105,8 @@ def read_any(kind: str, path: Path) -> None:
             pass
 
 
-KINDS = ["colmap-text", "colmap-binary", "opensfm", "metashape", "nerf", "dji", "odm-coords"]
+KINDS = ["colmap-text", "colmap-binary", "opensfm", "metashape", "nerf", "dji", "odm-coords",
+         "segments-geojson", "segments-kml"]
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -90,6 +114,9 @@ def test_valid_fixtures_read(kind, tmp_path):
     path = valid_sources(tmp_path)[kind]
     if kind == "odm-coords":
         assert read_odm_georeference(path) is not None
+        return
+    if kind.startswith("segments"):
+        assert read_segments(path, GRID)[0].name == "A"
         return
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

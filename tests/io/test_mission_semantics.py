@@ -22,8 +22,8 @@ import math
 import zipfile
 from dataclasses import dataclass
 
+import geodesy
 import numpy as np
-import pymap3d
 import pytest
 from defusedxml import ElementTree
 from pymavlink import mavutil, mavwp
@@ -269,7 +269,7 @@ def test_wpml_heights_follow_the_specification():
     archive = zipfile.ZipFile(io.BytesIO(render_mission(mission, "wpml")))
     template = ElementTree.fromstring(archive.read("wpmz/template.kml"))
     waylines = ElementTree.fromstring(archive.read("wpmz/waylines.wpml"))
-    _, _, home_h = pymap3d.enu2geodetic(*HOME, ORIGIN.lat_deg, ORIGIN.lon_deg, ORIGIN.alt_m)
+    _, _, home_h = geodesy.enu2geodetic(*HOME, ORIGIN.lat_deg, ORIGIN.lon_deg, ORIGIN.alt_m)
 
     # waylines.wpml, what the aircraft executes: executeHeight in the executeHeightMode.
     folder = waylines.find(f"{KML}Document/{KML}Folder")
@@ -290,7 +290,7 @@ def test_wpml_heights_follow_the_specification():
         height = float(placemark.findtext(f"{WPML}height"))
         ellipsoid = float(placemark.findtext(f"{WPML}ellipsoidHeight"))
         assert height == pytest.approx(waypoint.altitude_m, abs=1e-9)
-        _, _, expected = pymap3d.enu2geodetic(*waypoint.position_w, ORIGIN.lat_deg,
+        _, _, expected = geodesy.enu2geodetic(*waypoint.position_w, ORIGIN.lat_deg,
                                               ORIGIN.lon_deg, ORIGIN.alt_m)
         assert ellipsoid == pytest.approx(expected, abs=2e-3)
         assert ellipsoid - height == pytest.approx(home_h, abs=2e-3)

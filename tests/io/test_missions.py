@@ -6,8 +6,8 @@ import json
 import math
 import zipfile
 
+import geodesy
 import numpy as np
-import pymap3d
 import pytest
 from conftest import box, combine, grid_plane
 from defusedxml import ElementTree
@@ -53,17 +53,29 @@ def mission_of(views, altitude="relative", home=(2.0, -3.0, 0.5), scene=None):
 
 
 def expected_waypoints(views, route, altitude):
-    """(name, lat, lon, altitude, heading, pitch) per waypoint, straight from pymap3d."""
+    """(name, lat, lon, altitude, heading, pitch) per waypoint, straight from geodesy."""
     flown = [views[i] for i in route.order]
     cameras = [flown[0], *flown, flown[-1]]
     points = np.vstack([route.climb_w, [v.position_m for v in flown], route.climb_w])
-    lat, lon, h = pymap3d.enu2geodetic(points[:, 0], points[:, 1], points[:, 2],
+    lat, lon, h = geodesy.enu2geodetic(points[:, 0], points[:, 1], points[:, 2],
                                        ORIGIN.lat_deg, ORIGIN.lon_deg, ORIGIN.alt_m)
-    _, _, home_h = pymap3d.enu2geodetic(*route.home_w, ORIGIN.lat_deg, ORIGIN.lon_deg,
+    _, _, home_h = geodesy.enu2geodetic(*route.home_w, ORIGIN.lat_deg, ORIGIN.lon_deg,
                                         ORIGIN.alt_m)
     alt = h - home_h if altitude == "relative" else h
+    # True north at each point, in ENU about the origin: the frame's +y is true north only at
+    # the origin (a few 1e-5 degrees off here).
+    step = 1e-5
+    north = np.array(geodesy.geodetic2enu(lat + step, lon, h, ORIGIN.lat_deg, ORIGIN.lon_deg,
+                                          ORIGIN.alt_m)) - np.array(geodesy.geodetic2enu(
+        lat - step, lon, h, ORIGIN.lat_deg, ORIGIN.lon_deg, ORIGIN.alt_m))
+    north_azimuth = np.degrees(np.arctan2(north[0], north[1]))
     return [(c.name if 0 < k <= len(flown) else None, lat[k], lon[k], alt[k],
-             c.yaw_deg % 360.0, c.pitch_deg) for k, c in enumerate(cameras)]
+             (c.yaw_deg - north_azimuth[k]) % 360.0, c.pitch_deg)
+            for k, c in enumerate(cameras)]
+
+
+def same_heading(got, want) -> bool:
+    return abs(math.remainder(float(got) - want, 360.0)) < 1e-7
 
 
 def assert_position(lat, lon, alt, expected):
@@ -116,7 +128,7 @@ def test_qgc_plan(views, altitude, autopilot):
     assert plan["firmwareType"] == {"px4": 12, "ardupilot": 3}[autopilot]
     assert plan["vehicleType"] == 2 and plan["cruiseSpeed"] == FLIGHT.cruise_speed_m_s
     assert plan["globalPlanAltitudeMode"] == (1 if altitude == "relative" else 2)
-    home_lat, home_lon, home_h = pymap3d.enu2geodetic(*route.home_w, ORIGIN.lat_deg,
+    home_lat, home_lon, home_h = geodesy.enu2geodetic(*route.home_w, ORIGIN.lat_deg,
                                                       ORIGIN.lon_deg, ORIGIN.alt_m)
     assert_position(*plan["plannedHomePosition"], (None, home_lat, home_lon, home_h))
     items = plan["items"]
@@ -145,7 +157,7 @@ def check_mavlink_items(items, expected, frame, autopilot):
         command, item_frame, params = items[k]
         assert item_frame == frame
         assert_position(params[4], params[5], params[6], want)
-        assert params[3] == want[4]
+        assert same_heading(params[3], want[4])
         if want[0] is None:
             continue
         before = [c for c, _, _ in items[k - (2 if autopilot == "ardupilot" else 1):k]]
@@ -153,7 +165,7 @@ def check_mavlink_items(items, expected, frame, autopilot):
         gimbal_params = items[k - len(before)][2]
         assert gimbal_params[0] == want[5]
         if autopilot == "ardupilot":
-            assert items[k - 1][2][0] == want[4] and items[k - 1][2][3] == 0  # absolute
+            assert same_heading(items[k - 1][2][0], want[4]) and items[k - 1][2][3] == 0  # absolute
         # The settle time, rounded up to whole seconds for ArduPilot (1.5 s -> 2 s).
         assert params[0] == (2.0 if autopilot == "ardupilot" else FLIGHT.gimbal_settle_s)
         capture, delay = items[k + 1], items[k + 2]
@@ -175,7 +187,7 @@ def test_wpl_text(views, altitude):
     assert [int(row[0]) for row in rows] == list(range(len(rows)))
     home = rows[0]
     assert home[1] == "1" and home[2] == "0" and home[3] == "16"
-    _, _, home_h = pymap3d.enu2geodetic(*route.home_w, ORIGIN.lat_deg, ORIGIN.lon_deg,
+    _, _, home_h = geodesy.enu2geodetic(*route.home_w, ORIGIN.lat_deg, ORIGIN.lon_deg,
                                         ORIGIN.alt_m)
     assert float(home[10]) == pytest.approx(home_h, abs=1e-3)
     items = [(int(r[3]), int(r[2]), [float(p) for p in r[4:11]]) for r in rows[1:]]
@@ -190,7 +202,7 @@ def test_wpml_kmz(views, drone):
     archive = zipfile.ZipFile(io.BytesIO(render_mission(mission, "wpml", drone=drone)))
     assert sorted(archive.namelist()) == ["wpmz/template.kml", "wpmz/waylines.wpml"]
     expected = expected_waypoints(views, route, "relative")
-    _, _, home_h = pymap3d.enu2geodetic(*route.home_w, ORIGIN.lat_deg, ORIGIN.lon_deg,
+    _, _, home_h = geodesy.enu2geodetic(*route.home_w, ORIGIN.lat_deg, ORIGIN.lon_deg,
                                         ORIGIN.alt_m)
     enums = {"m3e": (77, 0, 66), "m30": (67, 0, 52), "m300": (60, 0, 42), "m350": (89, 0, 42)}
     for name, height_tag in (("wpmz/waylines.wpml", "executeHeight"),
@@ -222,8 +234,8 @@ def test_wpml_kmz(views, drone):
                     home_h + want[3], abs=1e-3)
             heading = placemark.find(f"{WPML}waypointHeadingParam")
             assert heading.findtext(f"{WPML}waypointHeadingMode") == "smoothTransition"
-            assert float(heading.findtext(f"{WPML}waypointHeadingAngle")) == \
-                signed_heading_deg(want[4])
+            assert same_heading(heading.findtext(f"{WPML}waypointHeadingAngle"),
+                                signed_heading_deg(want[4]))
             actions = placemark.findall(f"{WPML}actionGroup/{WPML}action")
             functions = [a.findtext(f"{WPML}actionActuatorFunc") for a in actions]
             if want[0] is None:
@@ -249,7 +261,7 @@ def test_litchi_csv(views):
         assert tuple(next(csv.reader(handle))) == HEADER
     for row, want in zip(rows, expected, strict=True):
         assert_position(row["latitude"], row["longitude"], row["altitude(m)"], want)
-        assert float(row["heading(deg)"]) == want[4]
+        assert same_heading(row["heading(deg)"], want[4])
         assert float(row["gimbalpitchangle"]) == want[5]
         assert row["gimbalmode"] == "2" and row["altitudemode"] == "0"
         # A view: stay (0) for the settle time and the hover in ms, then take a photo (1).
@@ -278,7 +290,7 @@ def test_kml(views, altitude):
         assert_position(lat, lon, alt, want)
         data = {d.get("name"): d.findtext(f"{KML}value")
                 for d in placemark.findall(f"{KML}ExtendedData/{KML}Data")}
-        assert float(data["heading_deg"]) == want[4] and float(data["pitch_deg"]) == want[5]
+        assert same_heading(data["heading_deg"], want[4]) and float(data["pitch_deg"]) == want[5]
         assert data["photos"] == ("1" if want[0] else "0")
     route_line = document.find(f"{KML}Placemark/{KML}LineString/{KML}coordinates").text.split()
     assert len(route_line) == len(expected)
@@ -305,7 +317,8 @@ def test_geojson(views):
         lon, lat = feature["geometry"]["coordinates"]  # RFC 7946: longitude first
         properties = feature["properties"]
         assert_position(lat, lon, properties["altitude_m"], want)
-        assert properties["heading_deg"] == want[4] and properties["pitch_deg"] == want[5]
+        assert same_heading(properties["heading_deg"], want[4])
+        assert properties["pitch_deg"] == want[5]
         assert properties["photos"] == (1 if want[0] else 0)
     assert kinds.count("route") == 1 and kinds.count("footprint") == len(views)
     for feature in collection["features"]:

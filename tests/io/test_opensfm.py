@@ -5,14 +5,15 @@ import json
 import math
 import warnings
 
-import pymap3d
+import geodesy
 import pytest
 from camera_formats import assert_same_cameras, opensfm_reconstruction, pose_of, write_opensfm
 
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.errors import InputError
-from nbvplan.io.camera_conversion import CameraConversionWarning, SkippedCameraWarning, UtmGridFrame
+from nbvplan.io.camera_conversion import CameraConversionWarning, SkippedCameraWarning
 from nbvplan.io.cameras import GeoOrigin
+from nbvplan.io.frames import MeshFrame
 from nbvplan.io.opensfm import read_opensfm
 
 K = Intrinsics(5472, 3648, 3650.0, 2740.0, 1820.5)
@@ -51,25 +52,29 @@ def test_a_given_origin_moves_the_cameras_exactly(tmp_path):
     camera_file = read_opensfm(path, origin=origin)
     assert camera_file.origin == origin
     for want, got in zip(CAMERAS, camera_file.all_cameras(), strict=True):
-        lla = pymap3d.enu2geodetic(*want.position_m, *REFERENCE)
-        expected = pymap3d.geodetic2enu(*lla, origin.lat_deg, origin.lon_deg, origin.alt_m)
+        lla = geodesy.enu2geodetic(*want.position_m, *REFERENCE)
+        expected = geodesy.geodetic2enu(*lla, origin.lat_deg, origin.lon_deg, origin.alt_m)
         assert got.position_m == pytest.approx(expected, abs=1e-6)
         # 100 m apart, the local verticals differ by only ~1e-3 degrees.
         assert got.forward_w == pytest.approx(want.forward_w, abs=1e-4)
 
 
 def test_odm_project_cameras_land_in_the_mesh_grid_frame(tmp_path):
+    import pyproj
+
     project = odm_project(tmp_path, [pose_of(c) for c in CAMERAS])
+    utm = pyproj.Transformer.from_crs("EPSG:4326", "EPSG:32632", always_xy=True)
     for path in (project, project / "opensfm", project / "opensfm" / "reconstruction.json"):
         camera_file = read_opensfm(path)
-        grid = UtmGridFrame(32, True, 590000.0, 5247000.0)
-        assert camera_file.origin == grid.geo_origin
+        assert camera_file.frame == MeshFrame.projected("EPSG:32632", (590000.0, 5247000.0))
+        assert camera_file.origin is None  # the frame is a map grid, not ENU about a point
         for want, got in zip(CAMERAS, camera_file.all_cameras(), strict=True):
-            lat, lon, height = pymap3d.enu2geodetic(*want.position_m, *REFERENCE)
-            x, y = grid.grid_from_geodetic(lat, lon)
-            assert got.position_m == pytest.approx((x, y, height), abs=1e-6)
+            lat, lon, height = geodesy.enu2geodetic(*want.position_m, *REFERENCE)
+            x, y = utm.transform(lon, lat)
+            assert got.position_m == pytest.approx((x - 590000.0, y - 5247000.0, height),
+                                                   abs=1e-6)
             # Grid north is turned against true north by the convergence (~0.9 deg here).
-            turn = math.degrees(grid.grid_azimuth_of_north_rad(lat, lon))
+            turn = -pyproj.Proj("EPSG:32632").get_factors(lon, lat).meridian_convergence
             assert math.remainder(got.yaw_deg - (want.yaw_deg + turn), 360) == pytest.approx(
                 0.0, abs=1e-3)
             assert got.pitch_deg == pytest.approx(want.pitch_deg, abs=1e-2)

@@ -16,10 +16,12 @@ from rich.markup import escape
 from nbvplan.cli.app import app
 from nbvplan.cli.common import (
     CameraModelOption,
+    CrsOption,
+    OffsetOption,
     handles_input_errors,
     out_console,
     parse_camera_model,
-    parse_origin,
+    parse_frame,
     warnings_as_lines,
 )
 from nbvplan.errors import InputError
@@ -37,9 +39,9 @@ SourceArgument = Annotated[Path, typer.Argument(
 CameraFileOption = Annotated[Path, typer.Option(
     "--out", help="Camera file to write (.json keeps everything; .csv keeps poses only).")]
 SourceOriginOption = Annotated[str | None, typer.Option(
-    "--origin", help="LAT,LON,ALT (degrees, degrees, metres) of the local frame's origin. "
-    "Default: the source's own geo-reference (ODM: its mesh frame; OpenSfM: reference_lla), "
-    "else the first photo.")]
+    "--origin", help="LAT,LON,ALT (degrees, degrees, metres): put geotagged cameras in local "
+    "ENU about this point. Default: the source's own geo-reference (ODM: its mesh frame; "
+    "OpenSfM: reference_lla), else the first photo. Not with --crs.")]
 RoleOption = Annotated[Role, typer.Option(
     "--role", help="initial = photos already taken (seen by the planner); candidate = poses "
     "for select/brute force.")]
@@ -56,6 +58,8 @@ def convert(
     source: SourceArgument,
     out: CameraFileOption,
     origin: SourceOriginOption = None,
+    crs: CrsOption = None,
+    offset: OffsetOption = None,
     role: RoleOption = Role.initial,
     camera_model: CameraModelOption = None,
 ) -> None:
@@ -67,7 +71,7 @@ def convert(
     from nbvplan.io.camera_sources import detect_camera_format, read_cameras
     from nbvplan.io.cameras import write_camera_file
 
-    geo_origin = parse_origin(origin)
+    frame = parse_frame(origin, crs, offset)
     intrinsics = parse_camera_model(camera_model)
     if out.suffix.lower() not in (".json", ".csv"):
         raise InputError(str(out), "--out", "must end in .json or .csv")
@@ -75,13 +79,15 @@ def convert(
 
     with warnings_as_lines() as caught:
         camera_file = read_cameras(source, intrinsics=intrinsics, role=role.value,
-                                   origin=geo_origin)
+                                   frame=frame)
     skipped = sum(w.message.count for w in caught if isinstance(w.message, SkippedCameraWarning))
     write_camera_file(out, camera_file)
     where = ""
     if camera_file.origin is not None:
         o = camera_file.origin
         where = f"; origin {o.lat_deg:.7f}, {o.lon_deg:.7f}, {o.alt_m:.2f} m"
+    elif camera_file.frame is not None:
+        where = f"; frame {camera_file.frame.describe()}"
     out_console.print(escape(f"{kind}: {len(camera_file.cameras)} cameras, {skipped} skipped; "
                              f"wrote {out}{where}"), highlight=False, soft_wrap=True)
 

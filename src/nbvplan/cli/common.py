@@ -122,11 +122,30 @@ def warnings_as_lines():
                               highlight=False, soft_wrap=True)
 
 
-def camera_source(path: Path, camera_model: str | None = None, origin: str | None = None):
-    """A :class:`~nbvplan.runs.inputs.CameraSource` from the command line's text options."""
+def camera_source(path: Path, camera_model: str | None = None, origin: str | None = None,
+                  crs: str | None = None, offset: str | None = None):
+    """A :class:`~nbvplan.runs.inputs.CameraSource` from the command line's text options
+    (the mesh frame from ``--origin``, or ``--crs`` and ``--offset``)."""
     from nbvplan.runs.inputs import CameraSource
 
-    return CameraSource(path, parse_camera_model(camera_model), parse_origin(origin))
+    return CameraSource(path, parse_camera_model(camera_model),
+                        frame=parse_frame(origin, crs, offset))
+
+
+FRAME_OPTION_NAMES = {"offset_m": "--offset", "crs": "--crs", "origin": "--origin"}
+
+
+def parse_frame(origin: str | None = None, crs: str | None = None, offset: str | None = None):
+    """The mesh frame of ``--origin`` or ``--crs`` [``--offset``], checked; None for none."""
+    from nbvplan.runs.inputs import FrameOptions
+
+    geo_origin = parse_origin(origin)
+    offsets = None
+    if offset is not None:
+        count = offset.count(",") + 1
+        offsets = parse_numbers(offset, 3 if count == 3 else 2, "--offset")
+    with option_errors(FRAME_OPTION_NAMES):
+        return FrameOptions(crs=crs, offset_m=offsets, origin=geo_origin).frame()
 
 
 def parse_origin(text: str | None):
@@ -225,8 +244,9 @@ ExactOption = Annotated[bool, typer.Option(
     "16384 vertices (from a per-scene sky table when above the mesh) and the best few "
     "re-scored exactly.")]
 OriginOption = Annotated[str | None, typer.Option(
-    "--origin", help="LAT,LON,ALT (degrees, degrees, metres) of the mesh frame's origin, "
-    "for geotagged photos; default: the camera file's origin, else the first photo.")]
+    "--origin", help="LAT,LON,ALT (degrees, degrees, metres): the mesh frame is local ENU "
+    "about this point (geotagged photos go there; GIS layers need a frame). Default: the "
+    "mesh's georeference (OpenDroneMap), the camera file's frame, else the first photo.")]
 ResumeOption = Annotated[bool, typer.Option(
     "--resume", help="Go on with an interrupted run of the same command, inputs and "
     "options in the same --out (its checkpoint.json), instead of starting over.")]
@@ -238,7 +258,8 @@ GroundOption = Annotated[str, typer.Option(
     "--ground", help="The ground under the mesh, which the fitness of --roi ground sums over "
     "while the mesh occludes: none (the mesh's own), auto (estimated from the mesh: lowest "
     "surface seen through gaps, interpolated under the crowns), or a DTM GeoTIFF (in the mesh "
-    "frame; beside an OpenDroneMap mesh in its UTM zone) or a ground mesh.")]
+    "frame's CRS: --crs, an OpenDroneMap mesh's UTM zone; else in the mesh frame itself) or a "
+    "ground mesh.")]
 CanopyOption = Annotated[Canopy, typer.Option(
     "--canopy", help="mesh: the canopy as the mesh has it; slab: a 2.5D photogrammetry "
     "canopy read as a slab over open space between the trunks (walls of gaps dropped; needs "
@@ -253,3 +274,20 @@ def scene_model(ground: str, canopy: Canopy) -> SceneModel:
 
 ThreadsOption = Annotated[int | None, typer.Option("--threads", help="Threads (default: all "
                                                                       "cores).")]
+CrsOption = Annotated[str | None, typer.Option(
+    "--crs", help="The mesh frame's projected CRS when the mesh is in one (EPSG:32632, "
+    "EPSG:32632+5773, a PROJ string or WKT; metres), shifted by --offset. Default: an "
+    "OpenDroneMap mesh's odm_georeferencing/coords.txt, a .prj beside the mesh, else the "
+    "cameras' own frame. Not with --origin.")]
+OffsetOption = Annotated[str | None, typer.Option(
+    "--offset", help="X,Y[,Z] metres the mesh is shifted from --crs (mesh = CRS - offset), as "
+    "OpenDroneMap's coords.txt says.")]
+SegmentsOption = Annotated[Path | None, typer.Option(
+    "--segments", help="Search segments: polygons in GeoJSON or KML (as CalTopo/SARTopo "
+    "export them); writes a table per segment of ground area, share seen by >= 1 and >= 3 "
+    "cameras and probability of detection, before and after the planned views.")]
+CellOption = Annotated[float, typer.Option(
+    "--cell", help="Ground cell side of the GIS layers and the segment table, metres.")]
+PViewOption = Annotated[float, typer.Option(
+    "--p-view", help="Probability that one camera seeing a ground cell finds a person there; "
+    "a cell seen by k cameras has POD 1 - (1 - p_view)^k.")]

@@ -15,13 +15,16 @@ from rich.markup import escape
 
 from nbvplan.cli.app import app
 from nbvplan.cli.common import (
+    FRAME_OPTION_NAMES,
     MESH_HELP,
+    CrsOption,
+    OffsetOption,
     console,
     handles_input_errors,
     option_errors,
     out_console,
+    parse_frame,
     parse_numbers,
-    parse_origin,
 )
 from nbvplan.flight import FlightConfig, SafetyConfig
 from nbvplan.runs.export import ExportOptions, run_export
@@ -31,7 +34,7 @@ FLIGHT_DEFAULTS = FlightConfig()
 SAFETY_DEFAULTS = SafetyConfig()
 EXPORT_OPTION_NAMES = {"cruise_speed_m_s": "--speed", "max_flight_time_s": "--battery-s",
                        "clearance_m": "--clearance", "min_agl_m": "--min-agl",
-                       "fmt": "--format", "home_m": "--home"}
+                       "fmt": "--format", "home_m": "--home", **FRAME_OPTION_NAMES}
 
 
 @app.command()
@@ -44,8 +47,10 @@ def export(
                                      "geojson (maps, with footprints).")],
     out: Annotated[Path, typer.Option("--out", help="Output file.")],
     origin: Annotated[str | None, typer.Option(
-        "--origin", help="LAT,LON,ALT of the local frame's origin (degrees, degrees, metres); "
-        "used when the plan has no origin.")] = None,
+        "--origin", help="LAT,LON,ALT of the local ENU frame's origin (degrees, degrees, "
+        "metres); used when the plan records no frame.")] = None,
+    crs: CrsOption = None,
+    offset: OffsetOption = None,
     mesh: Annotated[Path | None, typer.Option(
         "--mesh", help=f"{MESH_HELP} With it, every waypoint and leg is checked for "
         "clearance and height, and fixed or dropped.")] = None,
@@ -90,8 +95,8 @@ def export(
         safety = SafetyConfig(clearance_m=clearance, min_agl_m=min_agl)
         options = ExportOptions(
             fmt=fmt, autopilot=autopilot, photo_command=photo_command, drone=drone,
-            altitude=altitude, home_m=_parse_home(home), origin=parse_origin(origin),
-            flight=flight, safety=safety, seed=seed)
+            altitude=altitude, home_m=_parse_home(home),
+            frame=parse_frame(origin, crs, offset), flight=flight, safety=safety, seed=seed)
 
     def on_route(route) -> None:
         for finding in route.findings:
@@ -101,7 +106,8 @@ def export(
 
     run = run_export(plan, out, options, mesh, on_route)
     if run.ignored_origin:
-        console.print("note: the plan has an origin; --origin is ignored")
+        console.print(escape(f"note: the plan records its frame ({run.frame.describe()}); "
+                             "--origin/--crs is ignored"), highlight=False, soft_wrap=True)
     if run.home_found is not None:
         point = run.home_w
         console.print(escape(f"home: ({point[0]:.2f}, {point[1]:.2f}, {point[2]:.2f}) m, "

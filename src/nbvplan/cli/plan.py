@@ -1,8 +1,9 @@
 """``nbvplan plan``, ``select`` and ``coverage``: planning on a mesh from the cameras flown.
 
 Each command parses its options into the options dataclass of its run
-(:mod:`nbvplan.runs.plan`, :mod:`nbvplan.runs.select`), draws progress bars from the run's
-callbacks and prints the summary; the run reads, computes and writes.
+(:mod:`nbvplan.runs.plan`, :mod:`nbvplan.runs.select`, :mod:`nbvplan.runs.coverage`), draws
+progress bars from the run's callbacks and prints the summary; the run reads, computes and
+writes.
 """
 
 from __future__ import annotations
@@ -10,7 +11,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated
 
-import numpy as np
 import typer
 from rich.table import Table
 
@@ -21,15 +21,20 @@ from nbvplan.cli.common import (
     CamerasOption,
     Canopy,
     CanopyOption,
+    CellOption,
+    CrsOption,
     ExactOption,
     Fitness,
     GroundOption,
     LazyProgress,
     MeshArgument,
+    OffsetOption,
     OriginOption,
     OutFolderOption,
+    PViewOption,
     ResumeOption,
     Roi,
+    SegmentsOption,
     ThreadsOption,
     camera_source,
     console,
@@ -41,16 +46,18 @@ from nbvplan.cli.common import (
     summary_table,
     warnings_as_lines,
 )
-from nbvplan.errors import InputError
 from nbvplan.optimize import EvolutionConfig
+from nbvplan.runs.coverage import CoverageOptions, GroundOptions
 from nbvplan.runs.plan import PlanListener, PlanOptions
 from nbvplan.runs.select import SelectOptions
 
 PLAN_DEFAULTS = PlanOptions()
 SELECT_DEFAULTS = SelectOptions()
+COVERAGE_DEFAULTS = CoverageOptions()
 EVOLUTION_DEFAULTS = EvolutionConfig()
 PLAN_OPTION_NAMES = {"x_m": "--area", "y_m": "--area", "z_m": "--z-range",
-                     "pitch_deg": "--pitch-range", "area_m": "--area"}
+                     "pitch_deg": "--pitch-range", "area_m": "--area", "cell_m": "--cell",
+                     "p_view": "--p-view"}
 """Configuration fields whose option is not named after the field (see option_name)."""
 
 
@@ -84,6 +91,11 @@ def plan(
     out: OutFolderOption,
     camera_model: CameraModelOption = None,
     origin: OriginOption = None,
+    crs: CrsOption = None,
+    offset: OffsetOption = None,
+    segments: SegmentsOption = None,
+    cell: CellOption = PLAN_DEFAULTS.ground_cells.cell_m,
+    p_view: PViewOption = PLAN_DEFAULTS.ground_cells.p_view,
     views: Annotated[int, typer.Option("--views", help="How many next best views to "
                                                        "plan.")] = PLAN_DEFAULTS.views,
     fitness: Annotated[Fitness, typer.Option(
@@ -118,7 +130,8 @@ def plan(
     """Plan next best views with the evolutionary search.
 
     Writes plan.json (and checkpoint.json) after every view, so an interrupted run keeps what
-    it planned and goes on with --resume. Example:
+    it planned and goes on with --resume; with --segments, segments.csv, segments.json and
+    segments_map.png at the end. Example:
     nbvplan plan scene.ply --cameras cameras.json --views 20 --out plan/
     """
     from nbvplan.runs.plan import run_plan
@@ -130,8 +143,9 @@ def plan(
             margin_m=margin, z_range_m=parse_numbers(z_range, 2, "--z-range"),
             pitch_range_deg=parse_numbers(pitch_range, 2, "--pitch-range"), roi=roi.value,
             model=scene_model(ground, canopy), evolution=evolution, exact=exact,
-            n_threads=threads, seed=seed)
-    source = camera_source(cameras, camera_model, origin)
+            n_threads=threads, seed=seed, segments=segments,
+            ground_cells=GroundOptions(cell_m=cell, p_view=p_view))
+    source = camera_source(cameras, camera_model, origin, crs, offset)
     with LazyProgress() as progress, warnings_as_lines():
         run = run_plan(mesh, source, options, out, resume,
                        _ProgressListener(progress, generations))
@@ -141,6 +155,7 @@ def plan(
                       f"seen by the initial cameras: "
                       f"{result.initial_seen}; after planning: "
                       f"{result.initial_seen + sum(v.n_newly_seen for v in result.views)}")
+    _print_segments(run.out_dir / "segments.csv" if segments is not None else None)
     out_console.print(f"wrote {' and '.join(str(p) for p in run.written)}")
 
 
@@ -155,6 +170,11 @@ def select(
     out: OutFolderOption,
     camera_model: CameraModelOption = None,
     origin: OriginOption = None,
+    crs: CrsOption = None,
+    offset: OffsetOption = None,
+    segments: SegmentsOption = None,
+    cell: CellOption = SELECT_DEFAULTS.ground_cells.cell_m,
+    p_view: PViewOption = SELECT_DEFAULTS.ground_cells.p_view,
     views: Annotated[int, typer.Option("--views", help="How many candidates to pick.")
                      ] = SELECT_DEFAULTS.views,
     fitness: Annotated[Fitness, typer.Option("--fitness", help="visibility = J_v, geometry "
@@ -176,12 +196,14 @@ def select(
     """
     from nbvplan.runs.select import run_select
 
-    with option_errors():
+    with option_errors(PLAN_OPTION_NAMES):
         check_integer("seed", seed, 0)
         options = SelectOptions(views=views, fitness=fitness.value, roi=roi.value,
-                                model=scene_model(ground, canopy), n_threads=threads)
-    placed = camera_source(cameras, camera_model, origin)
-    pool = camera_source(candidates, camera_model, origin)
+                                model=scene_model(ground, canopy), n_threads=threads,
+                                segments=segments,
+                                ground_cells=GroundOptions(cell_m=cell, p_view=p_view))
+    placed = camera_source(cameras, camera_model, origin, crs, offset)
+    pool = camera_source(candidates, camera_model, origin, crs, offset)
     with LazyProgress() as progress, warnings_as_lines():
         run = run_select(mesh, placed, pool, options, out, resume,
                          _ProgressListener(progress, None))
@@ -192,6 +214,7 @@ def select(
                                               "candidates"))
     out_console.print(f"vertices seen: {100 * run.seen_share_initial:.1f} % by the initial "
                       f"cameras, {100 * run.seen_share_selected:.1f} % with the selected photos")
+    _print_segments(run.out_dir / "segments.csv" if segments is not None else None)
     out_console.print(f"wrote {', '.join(p.name for p in run.written)} in {run.out_dir}")
 
 
@@ -200,45 +223,76 @@ def select(
 def coverage(
     mesh: MeshArgument,
     cameras: CamerasOption,
-    out: Annotated[Path, typer.Option("--out", help="Output PLY with per-vertex camera "
-                                                    "counts.")],
+    out: Annotated[Path, typer.Option(
+        "--out", help="Output file, its kind told from the suffix: .ply (the mesh with "
+        "per-vertex camera counts as a scalar and colours), .tif (Cloud Optimized GeoTIFF: per "
+        "ground cell of --cell, how many cameras see the ground there; nodata off the ground), "
+        ".geojson or .kml (WGS84 polygons of the ground no camera sees, with their area in "
+        "m2).")],
     camera_model: CameraModelOption = None,
-    ground: GroundOption = "none",
-    canopy: CanopyOption = Canopy.mesh,
+    origin: OriginOption = None,
+    crs: CrsOption = None,
+    offset: OffsetOption = None,
+    segments: SegmentsOption = None,
+    cell: CellOption = COVERAGE_DEFAULTS.ground.cell_m,
+    p_view: PViewOption = COVERAGE_DEFAULTS.ground.p_view,
+    ground: GroundOption = COVERAGE_DEFAULTS.model.ground,
+    canopy: CanopyOption = Canopy[COVERAGE_DEFAULTS.model.canopy],
     threads: ThreadsOption = None,
     seed: Annotated[int, typer.Option("--seed", help="Unused (coverage is "
                                                      "deterministic).")] = 0,
 ) -> None:
-    """Count, per mesh vertex, the cameras that see it; write a coloured PLY (with --ground,
-    of the mesh with the ground model under it).
+    """Count, per mesh vertex, the cameras that see it; write the mesh coloured by it (.ply)
+    or the ground's coverage as a GIS layer (.tif, .geojson, .kml); with --segments, a table
+    per search segment (<out stem>_segments.csv and .json).
 
-    Example: nbvplan coverage scene.ply --cameras plan/plan.json --out coverage.ply
+    Examples: nbvplan coverage scene.ply --cameras plan/plan.json --out coverage.ply;
+    nbvplan coverage scene.ply --cameras plan/plan.json --origin 47.1,8.5,410 --out cov.tif
     """
-    from nbvplan.coverage import coverage_colors, coverage_shares, view_counts
-    from nbvplan.io.atomic import ensure_writable_dir
-    from nbvplan.io.mesh import write_ply
-    from nbvplan.runs.inputs import load_planning_inputs
+    from nbvplan.runs.coverage import ground_summary, run_coverage
 
-    with option_errors():
+    with option_errors(PLAN_OPTION_NAMES):
         check_integer("seed", seed, 0)
-        if threads is not None:
-            check_integer("n_threads", threads, 1)
-    model = scene_model(ground, canopy)
-    if out.suffix.lower() != ".ply":
-        raise InputError(str(out), "--out", "coverage is written as a .ply file")
+        options = CoverageOptions(model=scene_model(ground, canopy),
+                                  ground=GroundOptions(cell_m=cell, p_view=p_view),
+                                  n_threads=threads)
+    source = camera_source(cameras, camera_model, origin, crs, offset)
     with warnings_as_lines():
-        inputs = load_planning_inputs(mesh, camera_source(cameras, camera_model), model)
-    scene, camera_file = inputs.scene, inputs.camera_file
-    ensure_writable_dir(out.parent)
-    counts = view_counts(scene, camera_file.all_cameras(), n_threads=threads)
-    write_ply(out, scene.vertices_m, scene.faces, face_labels=scene.face_labels,
-              vertex_colors=coverage_colors(counts),
-              vertex_scalars={"camera_count": counts.astype(np.float32)})
-    shares = coverage_shares(counts)
-    table = Table(title=f"coverage of {scene.n_vertices} vertices by "
-                        f"{len(camera_file.cameras)} cameras")
-    for key in shares:
+        run = run_coverage(mesh, source, out, options, segments)
+    table = Table(title=f"coverage of {run.n_vertices} vertices by {run.n_cameras} cameras")
+    for key in run.vertex_shares:
         table.add_column(f"seen by {key}", justify="right")
-    table.add_row(*(f"{100 * v:.1f} %" for v in shares.values()))
+    table.add_row(*(f"{100 * v:.1f} %" for v in run.vertex_shares.values()))
     out_console.print(table)
-    out_console.print(f"wrote {out}")
+    if run.ground is not None:
+        grid = run.ground.grid
+        area = float(grid.ground.sum()) * grid.cell_area_m2
+        after = ground_summary(run.ground, p_view)["after"]
+        out_console.print(
+            f"ground: {area:.1f} m2 in {int(grid.ground.sum())} cells of {grid.cell_m:g} m "
+            f"({run.frame.map_crs}); seen by >= 1 camera {100 * after.seen[1]:.1f} %, "
+            f">= 3 {100 * after.seen[3]:.1f} %"
+            + (f"; unseen {run.unseen_area_m2:.1f} m2" if run.unseen_area_m2 is not None
+               else ""), highlight=False, soft_wrap=True)
+    if run.segments:
+        _print_segments(run.written[1])
+    out_console.print(f"wrote {', '.join(str(p) for p in run.written)}", highlight=False,
+                      soft_wrap=True)
+
+
+def _print_segments(csv_path: Path | None) -> None:
+    """The segment table a run wrote, as a rich table."""
+    import csv
+
+    if csv_path is None or not csv_path.is_file():
+        return
+    with open(csv_path, newline="", encoding="utf-8") as handle:
+        rows = list(csv.reader(handle))
+    table = Table(title="search segments (shares of the ground; POD: probability of "
+                        "detection)")
+    for column in rows[0]:
+        table.add_column(column.replace("_", " "), justify="left" if column == "segment"
+                         else "right")
+    for row in rows[1:]:
+        table.add_row(*row)
+    out_console.print(table)

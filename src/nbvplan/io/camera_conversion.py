@@ -11,20 +11,15 @@ yaw with roll 0) with these pieces and nowhere else:
 - :func:`camera_file_from`: the cameras of one source as a :class:`CameraFile`;
 - :class:`ConversionNotes`: changes made to many cameras (lens distortion ignored, fx != fy
   averaged), reported once per file;
-- geodesy: centres and rotations in Earth-centred (ECEF) coordinates go into a *target frame*,
-  either :class:`EnuFrame` (local ENU about a :class:`GeoOrigin`, exact) or
-  :class:`UtmGridFrame` (a UTM zone's grid shifted by an offset: the frame of an OpenDroneMap
-  ``*_geo`` mesh, described by ``odm_georeferencing/coords.txt``).
+- geodesy: centres and rotations go between a source's frame, Earth-centred (ECEF)
+  coordinates and the target frame, a :class:`~nbvplan.io.frames.MeshFrame` (local ENU about
+  an origin, or a projected CRS less an offset such as an OpenDroneMap ``*_geo`` mesh's), all
+  through PROJ in :mod:`nbvplan.io.frames`.
 
 Problems with one camera of a source leave that camera out with a
 :class:`SkippedCameraWarning`; a camera kept with a change (roll dropped, fx != fy averaged,
 lens distortion ignored) gives a :class:`CameraConversionWarning`. Both name the file (and the
 camera where it is one), so a command can print them one line each.
-
-The UTM projection is our own (Krueger's series to fourth order in the third flattening, as
-in Karney, "Transverse Mercator with an accuracy of a few nanometers", 2011): sub-millimetre
-within a zone, about 80 lines, where a projection library would be a heavy dependency for one
-function.
 """
 
 from __future__ import annotations
@@ -32,21 +27,24 @@ from __future__ import annotations
 import json
 import math
 import os
-import re
 import warnings
 from collections import Counter
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pymap3d
 
 from nbvplan.camera import Camera, Intrinsics, nearest_roll_free_pose
 from nbvplan.checks import check_number, short_repr
 from nbvplan.errors import InputError
-from nbvplan.io.cameras import ROLES, CameraFile, CameraRecord, GeoOrigin
+from nbvplan.io.cameras import ROLES, CameraFile, CameraRecord
+from nbvplan.io.frames import (  # noqa: F401 - re-exported for the readers
+    GeoOrigin,
+    MeshFrame,
+    enu_from_ecef_rotation,
+    read_odm_georeference,
+)
 
 ROLL_WARNING_DEG = 1.0
 """A source camera more than this from the roll-free camera that replaces it (or, for DJI
@@ -252,10 +250,10 @@ def pinhole_focal_px(fx_px: float, fy_px: float, notes: ConversionNotes,
     return fx_px
 
 
-def camera_file_from(cameras: Sequence[Camera], role: str, origin: GeoOrigin | None,
+def camera_file_from(cameras: Sequence[Camera], role: str, frame: MeshFrame | None,
                      source: str, extras: Sequence[Mapping[str, Any]] | None = None
                      ) -> CameraFile:
-    """The usable cameras of one source as a camera file.
+    """The usable cameras of one source as a camera file in ``frame`` (None: unknown).
 
     The file's default intrinsics are the ones most cameras share (the first of them on a
     tie); the others carry their own. A camera whose name repeats an earlier one is left out
@@ -281,279 +279,18 @@ def camera_file_from(cameras: Sequence[Camera], role: str, origin: GeoOrigin | N
         raise InputError(source, "cameras", "no usable camera (see the warnings)")
     counts = Counter(record.camera.intrinsics for record in records)
     default = max(counts, key=lambda k: (counts[k], -_first_index(records, k)))
-    return CameraFile(default, tuple(records), origin)
+    return CameraFile(default, tuple(records), frame=frame)
 
 
 def _first_index(records: Sequence[CameraRecord], intrinsics: Intrinsics) -> int:
     return next(i for i, r in enumerate(records) if r.camera.intrinsics == intrinsics)
 
 
-# --- geodesy: ECEF -> a target frame ---------------------------------------------------------
-
-WGS84_SEMI_MAJOR_M = 6378137.0
-WGS84_FLATTENING = 1.0 / 298.257223563
-
-
-def enu_from_ecef_rotation(lat_deg: float, lon_deg: float) -> np.ndarray:
-    """(3, 3) rotation taking ECEF vectors into the local east, north, up axes at a point."""
-    lat, lon = math.radians(lat_deg), math.radians(lon_deg)
-    sl, cl, sp, cp = math.sin(lon), math.cos(lon), math.sin(lat), math.cos(lat)
-    return np.array([[-sl, cl, 0.0],
-                     [-sp * cl, -sp * sl, cp],
-                     [cp * cl, cp * sl, sp]])
+# --- geodesy -------------------------------------------------------------------------------
 
 
 def ecef_from_enu(centers_enu, rotations_enu_from_cam, origin: GeoOrigin
                   ) -> tuple[np.ndarray, np.ndarray]:
     """Centres (N, 3) m and rotations (N, 3, 3) world-from-camera in ENU about ``origin`` ->
-    the same in ECEF (metres, WGS84)."""
-    centers = np.asarray(centers_enu, dtype=np.float64).reshape(-1, 3)
-    x, y, z = pymap3d.enu2ecef(centers[:, 0], centers[:, 1], centers[:, 2],
-                               origin.lat_deg, origin.lon_deg, origin.alt_m)
-    ecef_from_enu_axes = enu_from_ecef_rotation(origin.lat_deg, origin.lon_deg).T
-    rotations = ecef_from_enu_axes @ np.asarray(rotations_enu_from_cam, dtype=np.float64)
-    return np.column_stack([x, y, z]), rotations
-
-
-@dataclass(frozen=True)
-class EnuFrame:
-    """Target frame: local ENU (x east, y north, z up, metres) about a geographic origin."""
-
-    origin: GeoOrigin
-    """Where the frame's (0, 0, 0) is; written as the camera file's origin."""
-
-    @property
-    def geo_origin(self) -> GeoOrigin:
-        """The camera file's origin for cameras in this frame."""
-        return self.origin
-
-    def from_geodetic(self, lat_deg, lon_deg, height_m, heading_deg
-                      ) -> tuple[np.ndarray, np.ndarray]:
-        """(N,) geodetic positions and compass headings -> (N, 3) positions in this frame and
-        (N,) headings against its +y (here the same: ENU's y is true north)."""
-        o = self.origin
-        e, n, u = pymap3d.geodetic2enu(lat_deg, lon_deg, height_m, o.lat_deg, o.lon_deg,
-                                       o.alt_m)
-        return (np.column_stack([np.atleast_1d(e), np.atleast_1d(n), np.atleast_1d(u)]),
-                np.atleast_1d(np.asarray(heading_deg, dtype=np.float64)))
-
-    def from_ecef(self, centers_ecef, rotations_ecef_from_cam) -> tuple[np.ndarray, np.ndarray]:
-        """ECEF centres (N, 3) and world-from-camera rotations (N, 3, 3) -> this frame."""
-        centers = np.asarray(centers_ecef, dtype=np.float64).reshape(-1, 3)
-        o = self.origin
-        e, n, u = pymap3d.ecef2enu(centers[:, 0], centers[:, 1], centers[:, 2],
-                                   o.lat_deg, o.lon_deg, o.alt_m)
-        rotations = enu_from_ecef_rotation(o.lat_deg, o.lon_deg) @ np.asarray(
-            rotations_ecef_from_cam, dtype=np.float64)
-        return np.column_stack([e, n, u]), rotations
-
-
-@dataclass(frozen=True)
-class UtmGridFrame:
-    """Target frame: a UTM zone's grid shifted by an offset, z = height (OpenDroneMap's frame).
-
-    A point's coordinates are ``(easting - easting_offset_m, northing - northing_offset_m,
-    height)``. Grid north differs from true north by the meridian convergence (up to a few
-    degrees at a zone's edge) and grid distances by the scale factor (within 0.04 % inside a
-    zone), so camera headings are turned into grid headings point by point.
-    """
-
-    zone: int
-    """UTM zone number, 1..60."""
-    north: bool
-    """True for the northern hemisphere (false northing 0), False for the southern (1e7 m)."""
-    easting_offset_m: float
-    """Subtracted from eastings (ODM: the integer mean easting of its photos)."""
-    northing_offset_m: float
-    """Subtracted from northings."""
-
-    def __post_init__(self) -> None:
-        if (isinstance(self.zone, bool) or not isinstance(self.zone, int)
-                or not 1 <= self.zone <= 60):
-            raise InputError("", "zone", f"must be an integer in 1..60, got {self.zone!r}")
-        for name in ("easting_offset_m", "northing_offset_m"):
-            value = float(getattr(self, name))
-            if not math.isfinite(value):
-                raise InputError("", name, f"must be finite, got {value!r}")
-            object.__setattr__(self, name, value)
-
-    @property
-    def central_meridian_deg(self) -> float:
-        """Longitude of the zone's central meridian, degrees."""
-        return 6.0 * self.zone - 183.0
-
-    @property
-    def geo_origin(self) -> GeoOrigin:
-        """Latitude and longitude of the frame's (0, 0) and height 0, for the camera file.
-
-        The frame is a map grid, not ENU about this point: a position converted back as ENU
-        about it is off by the convergence and scale there (see the class docstring).
-        """
-        lat, lon = self.geodetic_from_grid(np.zeros(1), np.zeros(1))
-        return GeoOrigin(float(lat[0]), float(lon[0]), 0.0)
-
-    def grid_from_geodetic(self, lat_deg, lon_deg) -> tuple[np.ndarray, np.ndarray]:
-        """(N,) latitudes and longitudes (degrees) -> (N,) grid x, y in metres (offset off)."""
-        easting, northing = utm_from_geodetic(lat_deg, lon_deg, self.central_meridian_deg,
-                                              self.north)
-        return easting - self.easting_offset_m, northing - self.northing_offset_m
-
-    def geodetic_from_grid(self, x_m, y_m) -> tuple[np.ndarray, np.ndarray]:
-        """(N,) grid x, y in metres -> (N,) latitudes and longitudes in degrees."""
-        return geodetic_from_utm(np.asarray(x_m, dtype=np.float64) + self.easting_offset_m,
-                                 np.asarray(y_m, dtype=np.float64) + self.northing_offset_m,
-                                 self.central_meridian_deg, self.north)
-
-    def from_ecef(self, centers_ecef, rotations_ecef_from_cam) -> tuple[np.ndarray, np.ndarray]:
-        """ECEF centres (N, 3) and world-from-camera rotations (N, 3, 3) -> this frame."""
-        centers = np.asarray(centers_ecef, dtype=np.float64).reshape(-1, 3)
-        lat, lon, height = pymap3d.ecef2geodetic(centers[:, 0], centers[:, 1], centers[:, 2])
-        lat, lon, height = (np.atleast_1d(a) for a in (lat, lon, height))
-        x, y = self.grid_from_geodetic(lat, lon)
-        rotations = np.empty((len(centers), 3, 3))
-        north_azimuth = self.grid_azimuth_of_north_rad(lat, lon)
-        for i, rotation_ecef_from_cam in enumerate(np.asarray(rotations_ecef_from_cam)):
-            # The projection is conformal: at a point the grid axes are the local east and
-            # north turned clockwise by the grid azimuth of true north, with the same up.
-            c, s = math.cos(north_azimuth[i]), math.sin(north_azimuth[i])
-            grid_from_enu = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
-            rotations[i] = (grid_from_enu @ enu_from_ecef_rotation(lat[i], lon[i])
-                            @ rotation_ecef_from_cam)
-        return np.column_stack([x, y, height]), rotations
-
-    def from_geodetic(self, lat_deg, lon_deg, height_m, heading_deg
-                      ) -> tuple[np.ndarray, np.ndarray]:
-        """(N,) geodetic positions and compass headings -> (N, 3) grid positions (z = height)
-        and (N,) headings against grid north (turned by the convergence at each point)."""
-        lat, lon, height, heading = (np.atleast_1d(np.asarray(a, dtype=np.float64))
-                                     for a in (lat_deg, lon_deg, height_m, heading_deg))
-        x, y = self.grid_from_geodetic(lat, lon)
-        # A true azimuth is the grid azimuth of true north plus the angle from true north.
-        grid_heading = heading + np.degrees(self.grid_azimuth_of_north_rad(lat, lon))
-        return np.column_stack([x, y, height]), grid_heading
-
-    def grid_azimuth_of_north_rad(self, lat_deg, lon_deg) -> np.ndarray:
-        """(N,) angle from grid north clockwise to true north, radians: minus the meridian
-        convergence (negative east of the central meridian in the northern hemisphere)."""
-        lat = np.asarray(lat_deg, dtype=np.float64)
-        lon = np.asarray(lon_deg, dtype=np.float64)
-        step_deg = 1e-5  # about 1 m: the series is smooth, so a central difference is exact
-        e1, n1 = utm_from_geodetic(lat - step_deg, lon, self.central_meridian_deg, self.north)
-        e2, n2 = utm_from_geodetic(lat + step_deg, lon, self.central_meridian_deg, self.north)
-        return np.arctan2(e2 - e1, n2 - n1)
-
-
-def utm_from_geodetic(lat_deg, lon_deg, central_meridian_deg: float, north: bool = True
-                      ) -> tuple[np.ndarray, np.ndarray]:
-    """WGS84 latitude/longitude (degrees) -> UTM easting, northing (metres).
-
-    Krueger's series in the third flattening n to n^4 (Karney 2011, eqs. 7-9, 35): below a
-    millimetre within 3000 km of the central meridian. Arrays of any shape.
-    """
-    lat = np.radians(np.asarray(lat_deg, dtype=np.float64))
-    dlon = np.radians(np.asarray(lon_deg, dtype=np.float64) - central_meridian_deg)
-    e = math.sqrt(WGS84_FLATTENING * (2.0 - WGS84_FLATTENING))
-    tau = np.tan(lat)
-    sigma = np.sinh(e * np.arctanh(e * tau / np.sqrt(1.0 + tau * tau)))
-    tau_c = tau * np.sqrt(1.0 + sigma * sigma) - sigma * np.sqrt(1.0 + tau * tau)
-    xi_c = np.arctan2(tau_c, np.cos(dlon))
-    eta_c = np.arcsinh(np.sin(dlon) / np.sqrt(tau_c * tau_c + np.cos(dlon) ** 2))
-    xi, eta = xi_c.copy(), eta_c.copy()
-    for j, alpha in enumerate(_KRUEGER_ALPHA, start=1):
-        xi += alpha * np.sin(2 * j * xi_c) * np.cosh(2 * j * eta_c)
-        eta += alpha * np.cos(2 * j * xi_c) * np.sinh(2 * j * eta_c)
-    scale = _UTM_K0 * _RECTIFYING_RADIUS_M
-    return _UTM_FALSE_EASTING_M + scale * eta, (0.0 if north else 1e7) + scale * xi
-
-
-def geodetic_from_utm(easting_m, northing_m, central_meridian_deg: float, north: bool = True
-                      ) -> tuple[np.ndarray, np.ndarray]:
-    """UTM easting, northing (metres) -> WGS84 latitude, longitude (degrees); the inverse of
-    :func:`utm_from_geodetic` (Karney 2011, eqs. 36, 19-21, with Newton's method for the
-    latitude)."""
-    scale = _UTM_K0 * _RECTIFYING_RADIUS_M
-    xi = (np.asarray(northing_m, dtype=np.float64) - (0.0 if north else 1e7)) / scale
-    eta = (np.asarray(easting_m, dtype=np.float64) - _UTM_FALSE_EASTING_M) / scale
-    xi_c, eta_c = xi.copy(), eta.copy()
-    for j, beta in enumerate(_KRUEGER_BETA, start=1):
-        xi_c -= beta * np.sin(2 * j * xi) * np.cosh(2 * j * eta)
-        eta_c -= beta * np.cos(2 * j * xi) * np.sinh(2 * j * eta)
-    tau_c = np.sin(xi_c) / np.sqrt(np.sinh(eta_c) ** 2 + np.cos(xi_c) ** 2)
-    dlon = np.arctan2(np.sinh(eta_c), np.cos(xi_c))
-    e2 = WGS84_FLATTENING * (2.0 - WGS84_FLATTENING)
-    e = math.sqrt(e2)
-    tau = tau_c / (1.0 - e2)
-    for _ in range(5):  # Newton converges to machine precision in 2 to 3 steps
-        sigma = np.sinh(e * np.arctanh(e * tau / np.sqrt(1.0 + tau * tau)))
-        tau_i = tau * np.sqrt(1.0 + sigma * sigma) - sigma * np.sqrt(1.0 + tau * tau)
-        slope = ((1.0 - e2) * np.sqrt(1.0 + tau_i * tau_i) * np.sqrt(1.0 + tau * tau)
-                 / (1.0 + (1.0 - e2) * tau * tau))
-        tau = tau + (tau_c - tau_i) / slope
-    return np.degrees(np.arctan(tau)), central_meridian_deg + np.degrees(dlon)
-
-
-_UTM_K0 = 0.9996
-_UTM_FALSE_EASTING_M = 500000.0
-_N3 = WGS84_FLATTENING / (2.0 - WGS84_FLATTENING)  # the third flattening
-_RECTIFYING_RADIUS_M = WGS84_SEMI_MAJOR_M / (1.0 + _N3) * (1.0 + _N3 ** 2 / 4.0
-                                                           + _N3 ** 4 / 64.0)
-_KRUEGER_ALPHA = (
-    _N3 / 2 - 2 * _N3 ** 2 / 3 + 5 * _N3 ** 3 / 16 + 41 * _N3 ** 4 / 180,
-    13 * _N3 ** 2 / 48 - 3 * _N3 ** 3 / 5 + 557 * _N3 ** 4 / 1440,
-    61 * _N3 ** 3 / 240 - 103 * _N3 ** 4 / 140,
-    49561 * _N3 ** 4 / 161280,
-)
-_KRUEGER_BETA = (
-    _N3 / 2 - 2 * _N3 ** 2 / 3 + 37 * _N3 ** 3 / 96 - _N3 ** 4 / 360,
-    _N3 ** 2 / 48 + _N3 ** 3 / 15 - 437 * _N3 ** 4 / 1440,
-    17 * _N3 ** 3 / 480 - 37 * _N3 ** 4 / 840,
-    4397 * _N3 ** 4 / 161280,
-)
-
-_UTM_HEADER = re.compile(r"WGS84\s+UTM\s+(\d{1,2})\s*([NS])", re.IGNORECASE)
-_UTM_EPSG = re.compile(r"EPSG:\s*(32[67])(\d{2})", re.IGNORECASE)
-_UTM_PROJ = re.compile(r"\+proj=utm\b.*?\+zone=(\d{1,2})", re.IGNORECASE)
-
-
-def read_odm_georeference(path: str | os.PathLike) -> UtmGridFrame:
-    """OpenDroneMap's ``odm_georeferencing/coords.txt``: the frame of its ``*_geo`` meshes.
-
-    Line 1 names the coordinate system (``WGS84 UTM 32N``; ``EPSG:326zz``/``327zz`` and a proj
-    string ``+proj=utm +zone=zz [+south]`` are accepted too); line 2 holds the easting and
-    northing offsets that ODM subtracts from every coordinate of its georeferenced mesh and
-    point cloud. Later lines (photo positions) are not needed.
-
-    Raises
-    ------
-    InputError
-        Naming the file and ``line 1`` or ``line 2`` for anything else.
-    """
-    source = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8-sig", errors="strict")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(source, "file", f"cannot read as text ({exc})") from None
-    lines = text.splitlines()
-    if len(lines) < 2:
-        raise InputError(source, "file", "needs a coordinate-system line and an offset line")
-    header = lines[0].strip()
-    if match := _UTM_HEADER.fullmatch(header):
-        zone, north = int(match.group(1)), match.group(2).upper() == "N"
-    elif match := _UTM_EPSG.fullmatch(header):
-        zone, north = int(match.group(2)), match.group(1) == "326"
-    elif (match := _UTM_PROJ.search(header)) and "wgs84" in header.lower().replace(" ", ""):
-        zone, north = int(match.group(1)), "+south" not in header.lower()
-    else:
-        raise InputError(source, "line 1", f"unsupported coordinate system {header[:60]!r} "
-                         "(expected WGS84 UTM, e.g. 'WGS84 UTM 32N')")
-    parts = lines[1].split()
-    try:
-        offsets = [float(p) for p in parts[:2]]
-    except ValueError:
-        offsets = []
-    if len(offsets) != 2 or not all(math.isfinite(v) for v in offsets):
-        raise InputError(source, "line 2", f"expected 'easting northing', got {lines[1][:60]!r}")
-    try:
-        return UtmGridFrame(zone, north, offsets[0], offsets[1])
-    except InputError as error:
-        raise located(error, source, "line 1") from None
+    the same in ECEF (metres, WGS84), through :class:`~nbvplan.io.frames.MeshFrame`."""
+    return MeshFrame.enu(origin).ecef_from_local(centers_enu, rotations_enu_from_cam)

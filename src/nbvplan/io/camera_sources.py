@@ -29,10 +29,10 @@ from pathlib import Path
 
 from nbvplan.camera import Intrinsics
 from nbvplan.errors import InputError
-from nbvplan.io.camera_conversion import UtmGridFrame, read_odm_georeference
 from nbvplan.io.cameras import CameraFile, GeoOrigin, read_camera_file
 from nbvplan.io.colmap import find_colmap_model, read_colmap
 from nbvplan.io.dji_photos import PHOTO_SUFFIXES, read_dji_photos
+from nbvplan.io.frames import MeshFrame, as_frame, mesh_georeference  # noqa: F401 - re-export
 from nbvplan.io.metashape import read_metashape
 from nbvplan.io.nerf import TRANSFORMS_NAME, read_nerf
 from nbvplan.io.opensfm import find_reconstruction, read_opensfm
@@ -80,21 +80,9 @@ def detect_camera_format(path: str | os.PathLike) -> str:
                      "or a camera file (.json, .csv)")
 
 
-def mesh_georeference(mesh_path: str | os.PathLike) -> UtmGridFrame | None:
-    """The geo-reference of a mesh, when it has one nbvplan knows: an OpenDroneMap mesh
-    (``<project>/odm_texturing/*_geo.obj`` and the like) sits in the UTM grid frame of
-    ``<project>/odm_georeferencing/coords.txt``. None when there is none."""
-    mesh = Path(mesh_path)
-    for folder in (mesh.parent, mesh.parent.parent):
-        coords = folder / "odm_georeferencing" / "coords.txt"
-        if coords.is_file():
-            return read_odm_georeference(coords)
-    return None
-
-
 def read_cameras(path: str | os.PathLike, *, intrinsics: Intrinsics | None = None,
                  role: str = "initial", origin: GeoOrigin | None = None,
-                 photo_frame=None) -> CameraFile:
+                 frame: MeshFrame | None = None) -> CameraFile:
     """Read cameras from any source :func:`detect_camera_format` knows, in our convention.
 
     Parameters
@@ -103,39 +91,42 @@ def read_cameras(path: str | os.PathLike, *, intrinsics: Intrinsics | None = Non
     intrinsics : for sources that may lack them: photos without a focal length, NeRF frames
         without size or focal, and pose CSVs (which need them)
     role : ``initial`` or ``candidate``, for every camera read (our JSON files keep their own)
-    origin : the geographic origin of the local frame; for geotagged sources the cameras are
-        put in ENU about it, for others (COLMAP, NeRF, local Metashape chunks) it is recorded.
-        For our JSON file it is set when the file has none, and must match the file's origin
-        otherwise.
-    photo_frame : for photo folders: the frame to put them in instead of ENU about
-        ``origin`` (:class:`~nbvplan.io.camera_conversion.UtmGridFrame` of an OpenDroneMap mesh)
+    origin : shorthand for ``frame``: local ENU about this point
+    frame : the mesh frame (:class:`~nbvplan.io.frames.MeshFrame`); geotagged sources (photos,
+        OpenSfM with a reference, georeferenced Metashape chunks) are put in it, for the others
+        (COLMAP, NeRF, local Metashape chunks) it is recorded. Our JSON file gets it when it
+        has none, and must be in it otherwise. None: each source's own (see its reader).
 
     Raises
     ------
     InputError
         Naming the path (or the file inside it) and the field for any problem.
     """
+    try:
+        frame = as_frame(origin, frame)
+    except InputError as error:
+        raise InputError(str(path), error.field, error.message) from None
     kind = detect_camera_format(path)
     if kind == "nbvplan":
-        return _own_camera_file(path, intrinsics, role, origin)
+        return _own_camera_file(path, intrinsics, role, frame)
     if kind == "dji":
-        return read_dji_photos(path, intrinsics=intrinsics, role=role, origin=origin,
-                               frame=photo_frame)
+        return read_dji_photos(path, intrinsics=intrinsics, role=role, frame=frame)
     if kind == "nerf":
-        return read_nerf(path, intrinsics=intrinsics, role=role, origin=origin)
+        return read_nerf(path, intrinsics=intrinsics, role=role, frame=frame)
     reader = {"colmap": read_colmap, "opensfm": read_opensfm, "metashape": read_metashape}[kind]
-    return reader(path, role=role, origin=origin)
+    return reader(path, role=role, frame=frame)
 
 
 def _own_camera_file(path: str | os.PathLike, intrinsics: Intrinsics | None, role: str,
-                     origin: GeoOrigin | None) -> CameraFile:
+                     frame: MeshFrame | None) -> CameraFile:
     camera_file = read_camera_file(path, intrinsics=intrinsics, role=role)
-    if origin is None or camera_file.origin == origin:
+    if frame is None or camera_file.frame == frame:
         return camera_file
-    if camera_file.origin is not None:
-        raise InputError(str(path), "origin", f"the file's origin {camera_file.origin} differs "
-                         "from the one given; its positions are local to its own")
-    return dataclasses.replace(camera_file, origin=origin)
+    if camera_file.frame is not None:
+        raise InputError(str(path), "frame", f"the file's frame ({camera_file.frame.describe()}) "
+                         f"differs from the mesh frame given ({frame.describe()}); its "
+                         "positions are in its own")
+    return dataclasses.replace(camera_file, origin=None, frame=frame)
 
 
 def _folder_format(folder: Path) -> str:

@@ -16,7 +16,13 @@ and a list of cameras, each with a role::
 
 ``intrinsics`` gives ``width_px``, ``height_px`` and exactly one of ``hfov_deg`` or ``focal_px``
 (optionally ``cx_px``, ``cy_px``); a camera may carry its own ``intrinsics`` object that overrides
-the default. Positions are metres in the local ENU frame of the mesh; pitch and yaw follow the
+the default. Where the mesh frame lies on the Earth is ``origin`` when it is local ENU about that
+point, or ``frame`` when it is a projected CRS less an offset (an OpenDroneMap mesh's)::
+
+      "frame": {"crs": "EPSG:32632", "offset_m": [590000.0, 5247000.0, 0.0]},
+
+(:class:`~nbvplan.io.frames.MeshFrame`; a file has at most one of them). Positions are metres in
+the mesh frame; pitch and yaw follow the
 conventions of :mod:`nbvplan.camera`. Keys on a camera other than the documented ones (for example
 ``n_seen``, ``newly_seen``) are kept, in :attr:`CameraRecord.extra`, and written back unchanged,
 so that the planner can store per-view numbers. The JSON Schema of the file ships as
@@ -51,6 +57,10 @@ from nbvplan.camera import Camera, Intrinsics
 from nbvplan.checks import check_number, short_repr
 from nbvplan.errors import InputError
 from nbvplan.io.atomic import write_text_atomic
+from nbvplan.io.frames import GeoOrigin, MeshFrame, as_frame
+
+__all__ = ["ROLES", "CSV_COLUMNS", "GeoOrigin", "MeshFrame", "CameraRecord", "CameraFile",
+           "camera_file_schema", "read_camera_file", "write_camera_file"]
 
 ROLES = ("initial", "planned", "candidate")
 """What a camera in a file is: a photo already taken, a view the planner placed, or a
@@ -63,32 +73,14 @@ _CAMERA_KEYS = frozenset({"name", "position_m", "pitch_deg", "yaw_deg", "role", 
                           "fitness", "intrinsics"})
 _INTRINSICS_KEYS = frozenset({"width_px", "height_px", "hfov_deg", "focal_px", "cx_px", "cy_px"})
 _ORIGIN_KEYS = ("lat_deg", "lon_deg", "alt_m")
-_TOP_LEVEL_KEYS = frozenset({"intrinsics", "origin", "cameras"})
+_FRAME_KEYS = ("crs", "offset_m")
+_TOP_LEVEL_KEYS = frozenset({"intrinsics", "origin", "frame", "cameras"})
 _MAX_IMAGE_PX = 1_000_000
 """Largest image side the reader accepts; far above any camera, and it keeps the arithmetic on
 the size (``width / 2.0``) in float range."""
 _MAX_EXTRA_DEPTH = 32
 """Deepest nesting accepted inside an extra value, so that converting, comparing and writing
 extra values stays far from Python's recursion limit."""
-
-
-@dataclass(frozen=True)
-class GeoOrigin:
-    """Geographic position (WGS84) of the local ENU frame's origin."""
-
-    lat_deg: float
-    """Latitude in degrees, in [-90, 90]."""
-    lon_deg: float
-    """Longitude in degrees, in [-180, 180]."""
-    alt_m: float
-    """Height in metres (of the frame origin, as the source of the mesh gives it)."""
-
-    def __post_init__(self) -> None:
-        for name, limit in (("lat_deg", 90.0), ("lon_deg", 180.0), ("alt_m", math.inf)):
-            value = check_number(name, getattr(self, name))
-            if abs(value) > limit:
-                raise InputError("", name, f"must be within [-{limit:g}, {limit:g}], got {value!r}")
-            object.__setattr__(self, name, value)
 
 
 @dataclass(frozen=True)
@@ -145,13 +137,18 @@ class CameraFile:
     cameras: tuple[CameraRecord, ...]
     """At least one camera; names are non-empty and unique."""
     origin: GeoOrigin | None = None
-    """Geographic position of the local frame's origin, when known."""
+    """The origin of the mesh frame when it is local ENU (None for a projected frame or an
+    unknown one); giving it alone makes :attr:`frame` ENU about it."""
+    frame: MeshFrame | None = None
+    """Where the positions lie on the Earth (:class:`~nbvplan.io.frames.MeshFrame`), when
+    known: written as ``origin`` for ENU, as ``frame`` for a projected CRS and its offset."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.intrinsics, Intrinsics):
             raise InputError("", "intrinsics", "must be an Intrinsics")
-        if self.origin is not None and not isinstance(self.origin, GeoOrigin):
-            raise InputError("", "origin", "must be a GeoOrigin or None")
+        frame = as_frame(self.origin, self.frame)
+        object.__setattr__(self, "frame", frame)
+        object.__setattr__(self, "origin", frame.origin if frame is not None else None)
         records = tuple(self.cameras)
         if not records:
             raise InputError("", "cameras", "needs at least one camera")
@@ -295,9 +292,13 @@ def _parse_json(text: str, source: str) -> CameraFile:
         if key not in document:
             raise InputError(source, key, "missing")
     default_intrinsics = _parse_intrinsics(document["intrinsics"], source, "intrinsics")
-    origin = None
+    if "origin" in document and "frame" in document:
+        raise InputError(source, "frame", "give origin (local ENU) or frame (a CRS), not both")
+    frame = None
     if "origin" in document:
-        origin = _parse_origin(document["origin"], source)
+        frame = MeshFrame.enu(_parse_origin(document["origin"], source))
+    if "frame" in document:
+        frame = _parse_frame(document["frame"], source)
     cameras = document["cameras"]
     if not isinstance(cameras, list):
         raise InputError(source, "cameras", f"must be a list, got {_json_type(cameras)}")
@@ -305,7 +306,7 @@ def _parse_json(text: str, source: str) -> CameraFile:
         raise InputError(source, "cameras", "is empty; a camera file needs at least one camera")
     records = [_parse_camera(entry, source, f"cameras[{index}]", default_intrinsics)
                for index, entry in enumerate(cameras)]
-    return _build(source, lambda: CameraFile(default_intrinsics, tuple(records), origin))
+    return _build(source, lambda: CameraFile(default_intrinsics, tuple(records), frame=frame))
 
 
 def _parse_intrinsics(value: object, source: str, where: str) -> Intrinsics:
@@ -359,6 +360,23 @@ def _parse_origin(value: object, source: str) -> GeoOrigin:
             raise InputError(source, f"origin.{key}", "missing")
         numbers[key] = check_number(f"origin.{key}", value[key], source=source)
     return _build(source, lambda: GeoOrigin(**numbers), "origin")
+
+
+def _parse_frame(value: object, source: str) -> MeshFrame:
+    """``{"crs": "EPSG:32632", "offset_m": [x, y, z]}``: a projected mesh frame."""
+    if not isinstance(value, dict):
+        raise InputError(source, "frame", f"must be an object, got {_json_type(value)}")
+    unknown = sorted(set(value) - set(_FRAME_KEYS))
+    if unknown:
+        raise InputError(source, f"frame.{_key(unknown[0])}", "unknown key")
+    if not isinstance(value.get("crs"), str):
+        raise InputError(source, "frame.crs", "must be a CRS as text, e.g. \"EPSG:32632\"")
+    offset = value.get("offset_m", [0.0, 0.0, 0.0])
+    if not isinstance(offset, list) or len(offset) not in (2, 3):
+        raise InputError(source, "frame.offset_m", "must be 2 or 3 numbers")
+    numbers = [check_number(f"frame.offset_m[{i}]", v, source=source)
+               for i, v in enumerate(offset)]
+    return _build(source, lambda: MeshFrame.projected(value["crs"], numbers), "frame")
 
 
 def _parse_camera(entry: object, source: str, where: str, default: Intrinsics) -> CameraRecord:
@@ -479,6 +497,9 @@ def _camera_file_to_json(camera_file: CameraFile) -> dict:
         origin = camera_file.origin
         document["origin"] = {"lat_deg": origin.lat_deg, "lon_deg": origin.lon_deg,
                               "alt_m": origin.alt_m}
+    elif camera_file.frame is not None:
+        document["frame"] = {"crs": camera_file.frame.crs,
+                             "offset_m": list(camera_file.frame.offset_m)}
     cameras = []
     for record in camera_file.cameras:
         camera = record.camera

@@ -41,7 +41,8 @@ from nbvplan.io.camera_conversion import (
     rotation_from_quaternion,
     warn_skipped,
 )
-from nbvplan.io.cameras import CameraFile, GeoOrigin
+from nbvplan.io.cameras import CameraFile
+from nbvplan.io.frames import GeoOrigin, MeshFrame, as_frame
 
 CAMERA_MODELS: dict[int, tuple[str, int]] = {
     0: ("SIMPLE_PINHOLE", 3), 1: ("PINHOLE", 4), 2: ("SIMPLE_RADIAL", 4), 3: ("RADIAL", 5),
@@ -91,7 +92,8 @@ def find_colmap_model(path: str | os.PathLike) -> tuple[Path, str] | None:
 
 
 def read_colmap(path: str | os.PathLike, *, role: str = "initial",
-                origin: GeoOrigin | None = None) -> CameraFile:
+                origin: GeoOrigin | None = None, frame: MeshFrame | None = None
+                ) -> CameraFile:
     """Read a COLMAP sparse model (text or binary) into a camera file.
 
     Parameters
@@ -99,6 +101,7 @@ def read_colmap(path: str | os.PathLike, *, role: str = "initial",
     path : a model folder, a folder with ``sparse/0`` or ``sparse``, or one of its files
     role : ``initial`` or ``candidate``, for every camera
     origin : recorded as the file's origin (the model's frame is taken as ENU about it)
+    frame : recorded as the file's mesh frame instead (the caller states the model is in it)
 
     Raises
     ------
@@ -141,7 +144,8 @@ def read_colmap(path: str | os.PathLike, *, role: str = "initial",
     for camera_id, count in unusable.items():
         warn_skipped(models[camera_id], count)
     notes.report()
-    return camera_file_from(cameras, role, origin, source)
+    return camera_file_from(cameras, role, frame if frame is not None else as_frame(origin),
+                            source)
 
 
 def _pinhole_models(cameras: dict[int, _ColmapCamera], notes: ConversionNotes

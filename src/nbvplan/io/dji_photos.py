@@ -18,9 +18,12 @@ Per photo:
   image diagonal against 35 mm film's (43.27 mm); the caller's intrinsics. The image size is
   the JPEG's.
 
-Positions go to local ENU about the origin (the caller's, else the first usable photo's
-position, in file-name order) with pymap3d's ``geodetic2enu``; the gimbal angles are taken as
-they are (the local vertical turns by only 0.009 degrees per km away from the origin).
+Positions go into the caller's mesh frame (:class:`~nbvplan.io.frames.MeshFrame`: local ENU
+about an origin, or a projected CRS such as an OpenDroneMap mesh's UTM grid), else into local
+ENU about the first usable photo's position (in file-name order), through PROJ. The gimbal
+heading is turned from true north to the frame's +y axis at each photo (the meridian
+convergence: up to degrees in a UTM grid, 0.009 degrees per km in ENU); the gimbal pitch is
+taken as it is (the local vertical turns by only 0.009 degrees per km).
 
 The files are untrusted: only the JPEG's headers are read (never its pixels), and the XMP is
 parsed with defusedxml with any DTD refused, so an entity bomb or an external entity is
@@ -48,14 +51,13 @@ from nbvplan.camera import Camera, Intrinsics
 from nbvplan.errors import InputError
 from nbvplan.io.camera_conversion import (
     ROLL_WARNING_DEG,
-    EnuFrame,
-    UtmGridFrame,
     camera_file_from,
     located,
     warn_converted,
     warn_skipped,
 )
-from nbvplan.io.cameras import CameraFile, GeoOrigin
+from nbvplan.io.cameras import CameraFile
+from nbvplan.io.frames import GeoOrigin, MeshFrame
 
 PHOTO_SUFFIXES = (".jpg", ".jpeg")
 """Photo files read from a folder (any letter case)."""
@@ -193,21 +195,22 @@ def photo_paths(photos: str | os.PathLike | Sequence[str | os.PathLike]
 def read_dji_photos(photos: str | os.PathLike | Sequence[str | os.PathLike], *,
                     intrinsics: Intrinsics | None = None, role: str = "initial",
                     origin: GeoOrigin | None = None,
-                    frame: EnuFrame | UtmGridFrame | None = None) -> CameraFile:
-    """Read a folder (or a list) of DJI photos into a camera file in local ENU metres.
+                    frame: MeshFrame | None = None) -> CameraFile:
+    """Read a folder (or a list) of DJI photos into a camera file in a mesh frame, metres.
 
     Parameters
     ----------
     photos : a folder of JPEGs (not searched recursively), one JPEG, or a list of JPEGs
     intrinsics : for photos without a focal length (EXIF or DJI calibration)
     role : ``initial`` or ``candidate``, for every camera
-    origin : the local frame's origin; default the first usable photo's position
-    frame : the frame to put the photos in instead (e.g. the UTM grid of an OpenDroneMap
-        mesh, so that photos and mesh share it); overrides ``origin``
+    origin : put the photos in local ENU about this point; default the first usable photo's
+        position
+    frame : the mesh frame to put the photos in instead (e.g. the UTM grid of an
+        OpenDroneMap mesh, so that photos and mesh share it); overrides ``origin``
 
     Returns
     -------
-    CameraFile whose cameras are named by file name, with ``origin`` set and extra values
+    CameraFile whose cameras are named by file name, with its ``frame`` set and extra values
     ``photo`` (the path) and, where known, ``relative_altitude_m``.
 
     Raises
@@ -228,16 +231,19 @@ def read_dji_photos(photos: str | os.PathLike | Sequence[str | os.PathLike], *,
                          "(see the warnings)")
     if frame is None:
         first = usable[0]
-        frame = EnuFrame(origin or GeoOrigin(first.lat_deg, first.lon_deg, first.alt_m))
-    origin = frame.geo_origin
-    positions, headings = frame.from_geodetic([p.lat_deg for p in usable],
+        frame = MeshFrame.enu(origin or GeoOrigin(first.lat_deg, first.lon_deg, first.alt_m))
+    try:
+        positions = frame.local_from_geodetic([p.lat_deg for p in usable],
                                               [p.lon_deg for p in usable],
-                                              [p.alt_m for p in usable],
-                                              [p.yaw_deg for p in usable])
+                                              [p.alt_m for p in usable])
+        headings = frame.local_headings_deg([p.yaw_deg for p in usable], positions)
+    except InputError as error:
+        raise InputError(source, "photos", f"cannot put the photos in {frame.describe()}: "
+                         f"{error.message}") from None
     cameras, extras = [], []
     for photo, position, heading in zip(usable, positions, headings, strict=True):
         try:
-            # A heading turned by the grid's convergence may leave [-360, 360] by a hair.
+            # A heading turned by the convergence may leave [-360, 360] by a hair.
             camera = Camera(position, photo.pitch_deg, math.remainder(heading, 360.0),
                             photo.intrinsics, photo.path.name)
         except InputError as error:
@@ -254,7 +260,7 @@ def read_dji_photos(photos: str | os.PathLike | Sequence[str | os.PathLike], *,
     if not cameras:
         raise InputError(source, "photos", f"none of the {len(files)} photo(s) is usable "
                          "(see the warnings)")
-    return camera_file_from(cameras, role, origin, source, extras)
+    return camera_file_from(cameras, role, frame, source, extras)
 
 
 # --- XMP -----------------------------------------------------------------------------------

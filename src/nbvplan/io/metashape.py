@@ -15,9 +15,10 @@ The parts read, under ``<document><chunk>``:
   ``<transform>``: similarities ``x -> scale * R x + t`` (``<rotation>`` 9 numbers,
   ``<translation>``, ``<scale>``), component -> chunk and chunk -> world.
 - ``<reference>``: the chunk's coordinate system. A georeferenced chunk (any system but
-  ``LOCAL_CS``) has its world in Earth-centred (ECEF) metres; the cameras are then put in local
-  ENU about ``origin``, else about the first camera's position, which becomes the file's
-  origin. A local chunk's world is taken as ours, and a given ``origin`` is recorded.
+  ``LOCAL_CS``) has its world in Earth-centred (ECEF) metres; the cameras are then put in the
+  given mesh frame (``frame``, or local ENU about ``origin``), else in local ENU about the
+  first camera's position, which becomes the file's origin. A local chunk's world is taken as
+  ours, and a given frame is recorded.
 
 Only the first chunk is read. The XML is parsed with defusedxml and any DTD is refused.
 """
@@ -31,14 +32,12 @@ from xml.etree.ElementTree import Element, ParseError
 import defusedxml
 import defusedxml.ElementTree
 import numpy as np
-import pymap3d
 
 from nbvplan.camera import Intrinsics
 from nbvplan.errors import InputError
 from nbvplan.io.camera_conversion import (
     DISTORTION_IGNORED,
     ConversionNotes,
-    EnuFrame,
     camera_file_from,
     located,
     nearest_rotation,
@@ -46,7 +45,8 @@ from nbvplan.io.camera_conversion import (
     roll_free_cameras,
     warn_skipped,
 )
-from nbvplan.io.cameras import CameraFile, GeoOrigin
+from nbvplan.io.cameras import CameraFile
+from nbvplan.io.frames import GeoOrigin, MeshFrame, as_frame, geodetic_from_ecef
 
 LOCAL_REFERENCES = ("LOCAL_CS", "ENGCRS", "LOCAL")
 """Starts of a chunk ``<reference>`` that mean a local, not Earth-centred, world."""
@@ -58,7 +58,8 @@ _DISTORTION_TAGS = ("b2", "k1", "k2", "k3", "k4", "p1", "p2", "p3", "p4")
 
 
 def read_metashape(path: str | os.PathLike, *, role: str = "initial",
-                   origin: GeoOrigin | None = None) -> CameraFile:
+                   origin: GeoOrigin | None = None, frame: MeshFrame | None = None
+                   ) -> CameraFile:
     """Read a Metashape camera XML into a camera file (frames: see the module docstring).
 
     Raises
@@ -116,20 +117,23 @@ def read_metashape(path: str | os.PathLike, *, role: str = "initial",
     # In the chunk's frame: Earth-centred (ECEF) metres when the chunk is georeferenced.
     centers_chunk, rotations_chunk = np.array(centers), np.array(rotations)
     centers_w, rotations_w = centers_chunk, rotations_chunk
-    file_origin = origin
+    file_frame = frame if frame is not None else as_frame(origin)
     if _is_georeferenced(chunk):
         radii = np.linalg.norm(centers_chunk, axis=1)
         if not ((radii > EARTH_RADIUS_RANGE_M[0]) & (radii < EARTH_RADIUS_RANGE_M[1])).all():
             raise InputError(source, "chunk.reference", "georeferenced, but the camera centres "
                              "are not near the Earth's surface (Earth-centred metres expected)")
-        if file_origin is None:
-            lat, lon, alt = pymap3d.ecef2geodetic(*centers_chunk[0])
-            file_origin = GeoOrigin(float(lat), float(lon), float(alt))
-        centers_w, rotations_w = EnuFrame(file_origin).from_ecef(centers_chunk,
-                                                                 rotations_chunk)
+        if file_frame is None:
+            lat, lon, alt = geodetic_from_ecef(centers_chunk[:1])
+            file_frame = MeshFrame.enu(GeoOrigin(float(lat[0]), float(lon[0]), float(alt[0])))
+        try:
+            centers_w, rotations_w = file_frame.local_from_ecef(centers_chunk, rotations_chunk)
+        except InputError as error:
+            raise InputError(source, "chunk.cameras", f"cannot put the cameras in "
+                             f"{file_frame.describe()}: {error.message}") from None
     cameras = roll_free_cameras(names, centers_w, rotations_w, intrinsics, source)
     notes.report()
-    return camera_file_from(cameras, role, file_origin, source)
+    return camera_file_from(cameras, role, file_frame, source)
 
 
 def _first_chunk(path: str | os.PathLike) -> Element:
@@ -138,7 +142,7 @@ def _first_chunk(path: str | os.PathLike) -> Element:
         root = defusedxml.ElementTree.parse(os.fspath(path), forbid_dtd=True).getroot()
     except OSError as exc:
         raise InputError(source, "file", f"cannot read ({exc.strerror or exc})") from None
-    except (ParseError, defusedxml.DefusedXmlException) as exc:
+    except (ParseError, LookupError, defusedxml.DefusedXmlException) as exc:
         raise InputError(source, "xml", f"not usable XML ({str(exc)[:80] or type(exc).__name__})"
                          ) from None
     chunks = root.findall("chunk") if root.tag == "document" else []

@@ -40,7 +40,8 @@ from nbvplan.io.camera_conversion import (
     roll_free_camera,
     warn_skipped,
 )
-from nbvplan.io.cameras import CameraFile, GeoOrigin
+from nbvplan.io.cameras import CameraFile
+from nbvplan.io.frames import GeoOrigin, MeshFrame, as_frame
 
 TRANSFORMS_NAME = "transforms.json"
 """The file looked for in a folder."""
@@ -61,7 +62,8 @@ def find_transforms(path: str | os.PathLike) -> Path | None:
 
 
 def read_nerf(path: str | os.PathLike, *, intrinsics: Intrinsics | None = None,
-              role: str = "initial", origin: GeoOrigin | None = None) -> CameraFile:
+              role: str = "initial", origin: GeoOrigin | None = None,
+              frame: MeshFrame | None = None) -> CameraFile:
     """Read a ``transforms.json`` (or a folder holding one) into a camera file.
 
     Parameters
@@ -69,6 +71,7 @@ def read_nerf(path: str | os.PathLike, *, intrinsics: Intrinsics | None = None,
     intrinsics : used for frames whose focal length or image size the file does not give
     role : ``initial`` or ``candidate``, for every camera
     origin : recorded as the file's origin (the file's frame is taken as ENU about it)
+    frame : recorded as the file's mesh frame instead (the caller states the file is in it)
 
     Raises
     ------
@@ -80,6 +83,7 @@ def read_nerf(path: str | os.PathLike, *, intrinsics: Intrinsics | None = None,
     if transforms is None:
         raise InputError(str(path), "file", f"no {TRANSFORMS_NAME} found")
     source = str(transforms)
+    mesh_frame = frame if frame is not None else as_frame(origin)
     document = _load(transforms)
     model = document.get("camera_model", "OPENCV")
     if model not in PINHOLE_CAMERA_MODELS:
@@ -118,7 +122,7 @@ def read_nerf(path: str | os.PathLike, *, intrinsics: Intrinsics | None = None,
                for key in _DISTORTION_KEYS):
             notes.add(DISTORTION_IGNORED, "frame")
     notes.report()
-    return camera_file_from(cameras, role, origin, source)
+    return camera_file_from(cameras, role, mesh_frame, source)
 
 
 def _load(path: Path) -> dict:

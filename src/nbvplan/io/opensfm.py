@@ -8,20 +8,19 @@ and altitude about which the world is local ENU (OpenSfM's "topocentric" frame).
 
 Which frame the cameras are written in:
 
-1. with ``reference_lla`` and an ``origin`` given: local ENU about that origin (the
-   topocentric cameras are carried over exactly, through ECEF).
+1. with ``reference_lla`` and a mesh frame given (an ``origin`` for local ENU, or a ``frame``,
+   :class:`~nbvplan.io.frames.MeshFrame`): that frame (the topocentric cameras are carried
+   over exactly, through ECEF).
 2. else, with ``reference_lla`` inside an OpenDroneMap project (``<project>/opensfm/...``) with
    ``<project>/odm_georeferencing/coords.txt``: the frame of ODM's georeferenced meshes
-   (``odm_texturing/odm_textured_model_geo.obj``, ``odm_meshing``), i.e. UTM minus the offset
-   in coords.txt (:class:`~nbvplan.io.camera_conversion.UtmGridFrame`), so that mesh and cameras
-   share one frame with no change to the mesh. Each camera is converted point by point
-   (position, and heading turned by the meridian convergence at that point). The camera file's
-   origin is then the latitude and longitude of the grid's (0, 0) at height 0; note that the
-   frame is a map grid, not ENU about that point. Heights are the reference's heights, as in
-   ODM's mesh.
+   (``odm_texturing/odm_textured_model_geo.obj``, ``odm_meshing``), i.e. the CRS of coords.txt
+   (a UTM zone) less its offset, so that mesh and cameras share one frame with no change to
+   the mesh. Each camera is converted point by point through PROJ (position, and rotation
+   turned by the meridian convergence at that point). The camera file records that frame (CRS
+   and offset). Heights are the reference's heights, as in ODM's mesh.
 3. else, with ``reference_lla``: ENU about it (the file's own frame), which is the origin.
-4. without ``reference_lla`` (no geotags): the file's frame, taken as ours; a given ``origin``
-   is recorded as the camera file's origin.
+4. without ``reference_lla`` (no geotags): the file's frame, taken as ours; a given frame is
+   recorded as the camera file's.
 
 ODM (2.x) moves OpenSfM's topocentric reconstruction to ``reconstruction.topocentric.json``
 and writes in its place a ``reconstruction.json`` already in the grid frame, linearised about
@@ -47,8 +46,6 @@ from nbvplan.errors import InputError
 from nbvplan.io.camera_conversion import (
     DISTORTION_IGNORED,
     ConversionNotes,
-    EnuFrame,
-    UtmGridFrame,
     camera_file_from,
     ecef_from_enu,
     finite_number,
@@ -56,13 +53,13 @@ from nbvplan.io.camera_conversion import (
     pinhole_focal_px,
     positive_integer,
     read_json_document,
-    read_odm_georeference,
     roll_free_cameras,
     rotation_from_axis_angle,
     short_repr,
     warn_skipped,
 )
-from nbvplan.io.cameras import CameraFile, GeoOrigin
+from nbvplan.io.cameras import CameraFile
+from nbvplan.io.frames import GeoOrigin, MeshFrame, as_frame, read_odm_georeference
 
 RECONSTRUCTION_NAMES = ("reconstruction.topocentric.json", "reconstruction.json")
 """File names looked for in an ``opensfm`` folder, in this order."""
@@ -101,7 +98,8 @@ def odm_georeference_for(reconstruction: Path) -> Path | None:
 
 
 def read_opensfm(path: str | os.PathLike, *, role: str = "initial",
-                 origin: GeoOrigin | None = None) -> CameraFile:
+                 origin: GeoOrigin | None = None, frame: MeshFrame | None = None
+                 ) -> CameraFile:
     """Read an OpenSfM/ODM reconstruction into a camera file (frames: module docstring).
 
     Parameters
@@ -109,6 +107,7 @@ def read_opensfm(path: str | os.PathLike, *, role: str = "initial",
     path : a reconstruction JSON, an ``opensfm`` folder, or an ODM project folder
     role : ``initial`` or ``candidate``, for every camera
     origin : put the cameras in local ENU about this point
+    frame : put the cameras in this mesh frame (instead of ``origin``)
 
     Raises
     ------
@@ -153,27 +152,31 @@ def read_opensfm(path: str | os.PathLike, *, role: str = "initial",
 
     centers_w = np.array(centers)
     rotations = np.array(rotations_world_from_cam)
-    frame = _target_frame(reference, origin, reconstruction_path)
-    file_origin = origin
-    if frame is not None:
-        centers_w, rotations = frame.from_ecef(*ecef_from_enu(centers_w, rotations, reference))
-        file_origin = frame.geo_origin
+    given = frame if frame is not None else as_frame(origin)
+    target = _target_frame(reference, given, reconstruction_path)
+    if target is not None:
+        try:
+            centers_w, rotations = target.local_from_ecef(
+                *ecef_from_enu(centers_w, rotations, reference))
+        except InputError as error:
+            raise InputError(source, "shots", f"cannot put the cameras in "
+                             f"{target.describe()}: {error.message}") from None
     cameras = roll_free_cameras(names, centers_w, rotations, intrinsics, source)
     notes.report()
-    return camera_file_from(cameras, role, file_origin, source)
+    return camera_file_from(cameras, role, target or given, source)
 
 
-def _target_frame(reference: GeoOrigin | None, origin: GeoOrigin | None,
-                  reconstruction_path: Path) -> EnuFrame | UtmGridFrame | None:
+def _target_frame(reference: GeoOrigin | None, given: MeshFrame | None,
+                  reconstruction_path: Path) -> MeshFrame | None:
     """The frame to write in; None keeps the file's own frame unchanged."""
     if reference is None:
         return None
-    if origin is not None:
-        return EnuFrame(origin)
+    if given is not None:
+        return given
     coords = odm_georeference_for(reconstruction_path)
     if coords is not None:
         return read_odm_georeference(coords)
-    return EnuFrame(reference)
+    return MeshFrame.enu(reference)
 
 
 def _first_reconstruction(path: Path) -> dict:

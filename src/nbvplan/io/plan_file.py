@@ -16,7 +16,7 @@ from pathlib import Path
 from nbvplan.camera import Intrinsics
 from nbvplan.errors import InputError
 from nbvplan.io.atomic import write_text_atomic
-from nbvplan.io.cameras import CameraFile, CameraRecord, GeoOrigin
+from nbvplan.io.cameras import CameraFile, CameraRecord, GeoOrigin, MeshFrame
 from nbvplan.optimize import GenerationStats
 from nbvplan.planner import Plan, PlannedView
 
@@ -49,14 +49,17 @@ def planned_view(record: CameraRecord, source: str = "") -> PlannedView:
 
 
 def plan_camera_file(views: Sequence[PlannedView], intrinsics: Intrinsics,
-                     placed: Sequence[CameraRecord], origin: GeoOrigin | None = None
+                     placed: Sequence[CameraRecord], frame: MeshFrame | GeoOrigin | None = None
                      ) -> CameraFile:
     """The camera file of a plan: the cameras placed before it, kept as they were (roles,
     steps, extra keys), then its planned views (all of them, or the first few of an
-    unfinished plan)."""
+    unfinished plan), with the mesh frame they are in (a GeoOrigin: local ENU about it), so
+    that ``export`` finds it."""
+    if isinstance(frame, GeoOrigin):
+        frame = MeshFrame.enu(frame)
     return CameraFile(intrinsics=intrinsics,
                       cameras=(*placed, *(planned_record(view) for view in views)),
-                      origin=origin)
+                      frame=frame)
 
 
 def write_ranking_csv(path: str | Path, plan: Plan) -> None:

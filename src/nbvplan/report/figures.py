@@ -184,3 +184,63 @@ def coverage_figure(vertices_m: np.ndarray, faces: np.ndarray,
         ax.set_ylabel("y (m, north)")
     fig.colorbar(collection, ax=list(axes[0]), label="cameras seeing the surface", shrink=0.8)
     _save(fig, path)
+
+
+def ground_coverage_figure(layers: Mapping[str, np.ndarray],
+                           extent_m: tuple[float, float, float, float],
+                           path: str | Path, segments: Sequence[tuple[str, object]] = (),
+                           crs: str = "", title: str = "Ground coverage",
+                           max_count: int = 6) -> None:
+    """Top-down maps of per-cell camera counts, one panel per layer, with segment outlines.
+
+    Parameters
+    ----------
+    layers : {label: (ny, nx) int counts, row 0 the southern row, < 0 where there is no ground}
+    extent_m : (west, east, south, north) of the grid, map coordinates in metres
+    segments : (name, shapely Polygon or MultiPolygon in the same coordinates) to outline
+    crs : the map CRS, named on the axes
+    max_count : counts from this up share the last colour
+    """
+    plt = _pyplot()
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+
+    colours = ["#7f0000", "#f46d43", "#fdae61", "#fee08b", "#a6d96a", "#1a9850", "#006837"]
+    colours = (colours + [colours[-1]] * max_count)[:max_count + 1]
+    cmap = ListedColormap(colours[:max_count + 1])
+    cmap.set_bad("#d9d9d9")
+    norm = BoundaryNorm(np.arange(-0.5, max_count + 1.5), cmap.N)
+    west, east, south, north = extent_m
+    width = max(east - west, 1e-9)
+    aspect = (north - south) / width
+    fig, axes = plt.subplots(1, len(layers), figsize=(5.2 * len(layers), 4.6 * min(
+        max(aspect, 0.4), 2.0) + 0.8), squeeze=False)
+    image = None
+    for ax, (label, counts) in zip(axes[0], layers.items(), strict=True):
+        values = np.asarray(counts, dtype=np.float64)
+        shown = np.ma.masked_less(np.minimum(values, max_count), 0)
+        image = ax.imshow(shown, origin="lower", extent=(west, east, south, north),
+                          cmap=cmap, norm=norm, interpolation="nearest")
+        ground = values >= 0
+        unseen = 100.0 * float(np.mean(values[ground] == 0)) if ground.any() else 0.0
+        ax.set_title(f"{label}: {unseen:.1f} % of the ground unseen")
+        for name, polygon in segments:
+            for part in getattr(polygon, "geoms", [polygon]):
+                x, y = part.exterior.xy
+                ax.plot(x, y, color="black", lw=1.2)
+            point = polygon.representative_point()
+            ax.annotate(name, (point.x, point.y), ha="center", va="center", fontsize=8,
+                        bbox={"boxstyle": "round", "fc": "white", "alpha": 0.7, "lw": 0})
+        ax.set_xlim(west, east)
+        ax.set_ylim(south, north)
+        ax.set_xlabel(f"easting (m){', ' + crs if crs else ''}")
+        if ax is axes[0][0]:
+            ax.set_ylabel("northing (m)")
+        ax.ticklabel_format(useOffset=False, style="plain")
+        ax.tick_params(labelsize=7)
+    fig.subplots_adjust(wspace=0.25)
+    bar = fig.colorbar(image, ax=axes[0].tolist(), ticks=np.arange(max_count + 1),
+                       fraction=0.03, pad=0.02)
+    bar.ax.set_yticklabels([str(k) for k in range(max_count)] + [f">= {max_count}"])
+    bar.set_label("cameras seeing the ground (grey: no ground)")
+    fig.suptitle(title)
+    _save(fig, path)

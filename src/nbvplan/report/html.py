@@ -124,6 +124,11 @@ class ReportInputs:
     """The text of ``ranking.csv`` from ``select``, shown as a table."""
     summary_md: str | None = None
     """The text of ``summary.md`` from ``simulate``/``demo``: headings, paragraphs, tables."""
+    segments_csv: str | None = None
+    """The text of ``segments.csv`` (the search-segment table of ``plan``/``select`` with
+    ``--segments``), shown as a table with :attr:`segments_map_png`."""
+    segments_map_png: bytes | None = None
+    """The coverage map of the segments (``segments_map.png``)."""
     mesh_source: str = ""
     """Where the mesh came from (its file, or the regenerated forest), shown under the title."""
     notes: tuple[str, ...] = ()
@@ -287,6 +292,7 @@ def report_html(inputs: ReportInputs) -> str:
         _coverage_section(inputs),
         _cameras_section(inputs),
         _routes_section(inputs),
+        _segments_section(inputs.segments_csv, inputs.segments_map_png),
         _ranking_section(inputs.ranking_csv),
         _summary_section(inputs.summary_md),
         _figures_section(inputs.figures),
@@ -532,6 +538,27 @@ def _ranking_section(text: str | None) -> str:
         return ""
     return ("<section><h2>Ranked photos</h2><p>The candidates <code>select</code> picked, best"
             " first.</p>" + _table(rows[0], rows[1:]) + "</section>")
+
+
+def _segments_section(text: str | None, map_png: bytes | None) -> str:
+    if text is None:
+        return ""
+    rows = list(csv.reader(io.StringIO(text)))
+    if not rows:
+        return ""
+    head = [column.replace("_", " ").replace("ge1", "\u2265 1").replace("ge3", "\u2265 3")
+            for column in rows[0]]
+    picture = ""
+    if map_png is not None:
+        encoded = base64.b64encode(map_png).decode("ascii")
+        picture = (f'<figure><img src="data:image/png;base64,{encoded}" alt="segments_map.png">'
+                   "<figcaption>Ground coverage per cell before and after the planned views, "
+                   "with the search segments</figcaption></figure>")
+    return ('<section id="nbvplan-segments"><h2>Search segments</h2><p>Per segment: its '
+            "ground area, the share of that ground seen by at least 1 and at least 3 cameras, "
+            "and the probability of detection (POD: a cell seen by k cameras counts 1 - (1 - "
+            "p_view)<sup>k</sup>, see segments.json), before and after the planned views.</p>"
+            + _table(head, rows[1:]) + picture + "</section>")
 
 
 def _summary_section(text: str | None) -> str:

@@ -14,6 +14,12 @@ found. Without any of these the export is refused: the local frame's z = 0 is no
 (for cameras read from DJI photos it is the first photo's height in the air; in an
 OpenDroneMap grid it is height 0 of the grid). A waypoint below take-off height is refused as
 well.
+
+The mesh frame (where the plan's metres lie on the Earth): the one the plan records (its
+``origin`` or ``frame``, written by ``plan`` and ``select``), else the one the options give
+(``--crs``/``--offset`` or ``--origin``), else the mesh's own georeference with ``--mesh`` (an
+OpenDroneMap project's ``coords.txt``, a ``.prj`` beside it). Every position, heading and
+footprint goes through it (:class:`~nbvplan.io.frames.MeshFrame`, PROJ).
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ from nbvplan.errors import InputError
 from nbvplan.flight import FlightConfig, Route, SafetyConfig, plan_route, surface_heights_m
 from nbvplan.io.atomic import ensure_writable_dir
 from nbvplan.io.cameras import CameraRecord, GeoOrigin, read_camera_file
+from nbvplan.io.frames import MeshFrame, as_frame, mesh_georeference
 from nbvplan.io.mesh import load_scene
 from nbvplan.io.missions import (
     ALTITUDE_MODES,
@@ -62,7 +69,9 @@ class ExportOptions:
     """Take-off point (x, y, z), or (x, y) on the mesh; None: found as :func:`takeoff_point`
     says."""
     origin: GeoOrigin | None = None
-    """The local frame's origin, for a plan that has none."""
+    """Shorthand for ``frame``: local ENU about this point."""
+    frame: MeshFrame | None = None
+    """The mesh frame, for a plan that records none."""
     flight: FlightConfig = field(default_factory=FlightConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     seed: int = 0
@@ -75,6 +84,9 @@ class ExportOptions:
         check_choice("drone", self.drone, tuple(DRONES))
         check_choice("altitude", self.altitude, ALTITUDE_MODES)
         check_integer("seed", self.seed, 0)
+        frame = as_frame(self.origin, self.frame)
+        object.__setattr__(self, "frame", frame)
+        object.__setattr__(self, "origin", frame.origin if frame is not None else None)
         if self.altitude not in ALTITUDES_BY_FORMAT[self.fmt]:
             raise InputError("", "altitude", f"{self.fmt} missions take relative altitudes only")
 
@@ -92,8 +104,10 @@ class ExportRun:
     notes: tuple[str, ...]
     """What the pilot must know or set for this format and firmware."""
     ignored_origin: bool
-    """An origin was given, but the plan has its own."""
+    """A frame (or origin) was given, but the plan records its own."""
     out: Path
+    frame: MeshFrame | None = None
+    """The mesh frame the mission was converted through."""
 
 
 def run_export(plan: Path, out: Path, options: ExportOptions, mesh: Path | None = None,
@@ -110,12 +124,15 @@ def run_export(plan: Path, out: Path, options: ExportOptions, mesh: Path | None 
                      key=lambda r: r.step)
     if not planned:
         raise InputError(str(plan), "cameras", 'has no planned camera (role "planned")')
-    geo = camera_file.origin or options.origin
-    if geo is None:
-        raise InputError(str(plan), "origin", "missing; the plan has no origin: give "
-                         "--origin LAT,LON,ALT")
-    ignored_origin = camera_file.origin is not None and options.origin not in (
-        None, camera_file.origin)
+    frame = camera_file.frame or options.frame
+    if frame is None and mesh is not None:
+        frame = mesh_georeference(mesh)
+    if frame is None:
+        raise InputError(str(plan), "origin", "missing; the plan records no mesh frame (origin "
+                         "or frame): give --origin LAT,LON,ALT (local ENU) or --crs EPSG:XXXX "
+                         "[--offset X,Y]")
+    ignored_origin = camera_file.frame is not None and options.frame not in (
+        None, camera_file.frame)
     scene = load_scene(mesh) if mesh is not None else None
     home_w, home_found = takeoff_point(options.home_m, scene, camera_file.cameras)
     route = plan_route([r.camera.name for r in planned],
@@ -130,15 +147,22 @@ def run_export(plan: Path, out: Path, options: ExportOptions, mesh: Path | None 
         raise InputError(str(plan), "cameras", "no view is left to fly (every one dropped)")
     try:
         mission = build_mission([r.camera for r in planned], [r.step for r in planned], route,
-                                geo, options.altitude, scene, name=f"nbvplan {plan.stem}")
+                                frame, options.altitude, scene, name=f"nbvplan {plan.stem}")
+        if options.fmt == "wpml":
+            mission.home_ellipsoidal_height_m()  # refused before anything is written
     except InputError as error:
+        if error.field == "altitude":
+            raise InputError("--altitude", "", error.message) from None
+        if error.field in ("crs", "position"):
+            raise InputError(str(plan), "frame", error.message) from None
         if error.field != "route":
             raise
         raise InputError("--home", "", error.message) from None
     write_mission(out, mission, options.fmt, options.autopilot, options.drone,
                   options.photo_command)
     notes = flight_notes(mission, options.fmt, options.autopilot, options.photo_command)
-    return ExportRun(route, mission, home_w, home_found, tuple(notes), ignored_origin, out)
+    return ExportRun(route, mission, home_w, home_found, tuple(notes), ignored_origin, out,
+                     frame)
 
 
 def takeoff_point(home: tuple[float, ...] | None, scene: Scene | None,

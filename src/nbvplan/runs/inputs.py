@@ -1,18 +1,27 @@
-"""The inputs every run that plans reads: a mesh, cameras from any camera source, and the
-scene model made from the mesh (the ground under it and how to read its canopy)."""
+"""The inputs every run that plans reads: a mesh, cameras from any camera source, the mesh
+frame's geography, and the scene model made from the mesh (the ground under it and how to read
+its canopy).
+
+The mesh frame (:class:`~nbvplan.io.frames.MeshFrame`) is, in this order: the one the command
+line gives (``--crs`` [``--offset``], or ``--origin`` for local ENU); the one the mesh's files
+say (an OpenDroneMap project's ``coords.txt``, a ``.prj`` beside the mesh); the camera source's
+own (a camera file's ``origin`` or ``frame``, OpenSfM's reference, the first DJI photo). Every
+camera source is read into it, and the plan records it.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from nbvplan.camera import Intrinsics
-from nbvplan.checks import check_choice
+from nbvplan.checks import check_choice, check_numbers
 from nbvplan.errors import InputError
 from nbvplan.ground import GroundModel, estimate_ground, ground_from_mesh
-from nbvplan.io.camera_conversion import UtmGridFrame
-from nbvplan.io.camera_sources import mesh_georeference, read_cameras
+from nbvplan.io.camera_sources import read_cameras
 from nbvplan.io.cameras import CameraFile, CameraRecord, GeoOrigin
+from nbvplan.io.frames import MeshFrame, as_frame, mesh_georeference
 from nbvplan.io.mesh import load_scene
 from nbvplan.io.terrain import read_ground_raster
 from nbvplan.planning_scene import CanopyModel, PlanningScene, planning_scene
@@ -53,12 +62,14 @@ class SceneModel:
         return {"ground": self.ground, "canopy": self.canopy}
 
 
-def read_ground(model: SceneModel, scene: Scene, mesh_path: Path) -> GroundModel | None:
+def read_ground(model: SceneModel, scene: Scene, mesh_path: Path,
+                frame: MeshFrame | None = None) -> GroundModel | None:
     """The ground model ``model`` asks for, in the mesh's frame.
 
-    A GeoTIFF beside an OpenDroneMap mesh must be in the mesh's UTM zone (the mesh frame is
-    the zone's grid shifted by ``coords.txt``); beside any other mesh it must be in the mesh's
-    own frame (no CRS, or a local one). A ground mesh is rasterised, lowest surface per cell.
+    A GeoTIFF must be in the mesh frame's CRS when that is a projected one (``frame``, else
+    the mesh's georeference: an OpenDroneMap mesh's UTM zone, shifted by ``coords.txt``); for
+    any other mesh it must be in the mesh's own frame (no CRS, or a local one). A ground mesh
+    is rasterised, lowest surface per cell.
     """
     if model.ground == "none":
         return None
@@ -69,17 +80,49 @@ def read_ground(model: SceneModel, scene: Scene, mesh_path: Path) -> GroundModel
         raise InputError(str(path), "--ground", "no such file (give none, auto, a DTM "
                          "GeoTIFF or a ground mesh)")
     if path.suffix.lower() in RASTER_SUFFIXES:
-        frame = mesh_georeference(mesh_path)
-        if frame is None:
+        frame = frame if frame is not None else mesh_georeference(mesh_path)
+        if frame is None or frame.is_enu:
             return read_ground_raster(path, crs=None)
-        epsg = (32600 if frame.north else 32700) + frame.zone
-        return read_ground_raster(path, crs=f"EPSG:{epsg}",
-                                  offset_m=(frame.easting_offset_m, frame.northing_offset_m))
+        ground = read_ground_raster(path, crs=frame.map_crs, offset_m=frame.offset_m[:2])
+        if frame.offset_m[2] == 0.0:
+            return ground
+        return dataclasses.replace(ground, heights_m=ground.heights_m - frame.offset_m[2])
     ground_scene = load_scene(path)
     try:
         return ground_from_mesh(ground_scene.vertices_m, ground_scene.faces)
     except InputError as error:
         raise InputError(str(path), error.field, error.message) from None
+
+
+@dataclass(frozen=True)
+class FrameOptions:
+    """Where the mesh frame lies, as the command line says: ``--crs`` and ``--offset``, or
+    ``--origin`` (local ENU); nothing: the mesh's georeference or the cameras' own."""
+
+    crs: str | None = None
+    """A projected CRS in metres (``EPSG:32632``); checked with PROJ."""
+    offset_m: tuple[float, ...] | None = None
+    """(x, y) or (x, y, z) metres the mesh is shifted by from ``crs`` (mesh = CRS - offset)."""
+    origin: GeoOrigin | None = None
+    """The ENU frame's origin."""
+
+    def __post_init__(self) -> None:
+        if self.crs is not None and self.origin is not None:
+            raise InputError("", "crs", "give --crs (a projected mesh frame) or --origin (local "
+                             "ENU about a point), not both")
+        if self.offset_m is not None:
+            if self.crs is None:
+                raise InputError("", "offset_m", "shifts a projected mesh frame: give --crs too")
+            if len(self.offset_m) not in (2, 3):
+                raise InputError("", "offset_m", "needs 2 or 3 numbers (X,Y or X,Y,Z)")
+            check_numbers("offset_m", self.offset_m, len(self.offset_m))
+        self.frame()  # the CRS is checked with PROJ before anything is read
+
+    def frame(self) -> MeshFrame | None:
+        """The frame these options give, or None."""
+        if self.crs is not None:
+            return MeshFrame.projected(self.crs, self.offset_m or (0.0, 0.0, 0.0))
+        return as_frame(self.origin)
 
 
 @dataclass(frozen=True)
@@ -91,27 +134,40 @@ class CameraSource:
     camera_model: Intrinsics | None = None
     """Intrinsics for sources without any (pose CSVs, photos without a focal length)."""
     origin: GeoOrigin | None = None
-    """ENU origin that geotagged photos are put about; None: the source's own or the mesh's."""
+    """Shorthand for ``frame``: local ENU about this point."""
+    frame: MeshFrame | None = None
+    """The mesh frame the command line gives, that geotagged sources are put in; None: the
+    mesh's georeference or the source's own."""
+
+    def __post_init__(self) -> None:
+        frame = as_frame(self.origin, self.frame)
+        object.__setattr__(self, "frame", frame)
+        object.__setattr__(self, "origin", frame.origin if frame is not None else None)
 
 
 def read_camera_source(source: CameraSource, role: str = "initial",
-                       origin: GeoOrigin | None = None,
-                       photo_frame: UtmGridFrame | None = None) -> CameraFile:
-    """The cameras of ``source`` (readers' warnings are Python warnings); ``origin`` overrides
-    the source's, ``photo_frame`` is the mesh's geo-reference for geotagged photos."""
+                       frame: MeshFrame | None = None) -> CameraFile:
+    """The cameras of ``source`` (readers' warnings are Python warnings) in ``frame``, else
+    in the source's own frame setting."""
     return read_cameras(source.path, intrinsics=source.camera_model, role=role,
-                        origin=origin or source.origin, photo_frame=photo_frame)
+                        frame=frame if frame is not None else source.frame)
+
+
+def mesh_frame(mesh: Path, cameras: CameraSource) -> MeshFrame | None:
+    """The mesh frame before the cameras are read: the command line's, else the mesh's files'
+    (see the module docstring); None leaves it to the camera source."""
+    return cameras.frame if cameras.frame is not None else mesh_georeference(mesh)
 
 
 @dataclass(frozen=True, eq=False)
 class PlanningInputs:
-    """A validated mesh, the cameras beside it, and the frame geotagged photos went in."""
+    """A validated mesh, the cameras beside it, and the mesh frame they are in."""
 
     scene: Scene
     """The scene to plan on: the mesh, or the planning scene made of it and its model."""
     camera_file: CameraFile
-    photo_frame: UtmGridFrame | None
-    """The mesh's OpenDroneMap grid frame, when the photos were put in it."""
+    frame: MeshFrame | None
+    """Where the mesh frame lies (the cameras' frame), None where nothing says."""
     planning: PlanningScene | None = None
     """How ``scene`` was made from the mesh, when a scene model asked for more than the mesh."""
 
@@ -123,18 +179,17 @@ class PlanningInputs:
 
 def load_planning_inputs(mesh: Path, cameras: CameraSource,
                          model: SceneModel | None = None) -> PlanningInputs:
-    """Mesh and cameras, both validated (InputError naming the file), and the scene to plan
-    on (``model``: the ground under the mesh and its canopy). Geotagged photos go in ENU about
-    ``cameras.origin`` when given, else in the mesh's own geo-reference (an OpenDroneMap
-    project's UTM grid), else about the first photo."""
+    """Mesh and cameras, both validated (InputError naming the file), the mesh frame (see the
+    module docstring), and the scene to plan on (``model``: the ground under the mesh and its
+    canopy)."""
     model = model or SceneModel()
-    photo_frame = None if cameras.origin is not None else mesh_georeference(mesh)
-    camera_file = read_camera_source(cameras, photo_frame=photo_frame)
+    camera_file = read_camera_source(cameras, frame=mesh_frame(mesh, cameras))
+    frame = camera_file.frame
     scene = load_scene(mesh)
     try:
-        ground = read_ground(model, scene, mesh)
+        ground = read_ground(model, scene, mesh, frame)
         if ground is None:
-            return PlanningInputs(scene, camera_file, photo_frame)
+            return PlanningInputs(scene, camera_file, frame)
         canopy = model.canopy_model if model.canopy == "slab" else None
         planning = planning_scene(scene, ground, canopy)
     except InputError as error:
@@ -143,4 +198,4 @@ def load_planning_inputs(mesh: Path, cameras: CameraSource,
         # The ground model and the planning scene made with it come from --ground.
         source = str(model.ground_file) if model.ground_file else f"--ground {model.ground}"
         raise InputError(source, error.field, error.message) from None
-    return PlanningInputs(planning.scene, camera_file, photo_frame, planning)
+    return PlanningInputs(planning.scene, camera_file, frame, planning)

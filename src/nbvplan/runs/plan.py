@@ -1,8 +1,10 @@
 """The ``plan`` run: next best views by the evolutionary search, saved view by view.
 
-Writes ``plan.json`` (initial cameras, then the planned ones) and ``checkpoint.json`` after
-every view, and ``convergence.png`` at the end; with ``resume`` it goes on after the last view
-an interrupted run with the same inputs and options saved.
+Writes ``plan.json`` (initial cameras, then the planned ones, and the mesh frame) and
+``checkpoint.json`` after every view, and ``convergence.png`` at the end; with search segments,
+also their table and map before and after the planned views (``segments.csv``,
+``segments.json``, ``segments_map.png``: :mod:`nbvplan.runs.coverage`). With ``resume`` it goes
+on after the last view an interrupted run with the same inputs and options saved.
 """
 
 from __future__ import annotations
@@ -28,6 +30,12 @@ from nbvplan.planner import (
     PlannerConfig,
     default_bounds,
     plan_views,
+)
+from nbvplan.runs.coverage import (
+    GroundOptions,
+    check_segments_path,
+    prepare_plan_segments,
+    write_plan_segments,
 )
 from nbvplan.runs.inputs import CameraSource, SceneModel, load_planning_inputs
 from nbvplan.runs.resume import PLAN_NAME, PlanProgress, free_view_names, resume_views
@@ -66,9 +74,15 @@ class PlanOptions:
     """Threads; None = every core. Never changes the plan."""
     seed: int = 0
     """Seed of the search; the same seed gives the same plan."""
+    segments: Path | None = None
+    """Search segments (GeoJSON or KML polygons) to write the table for; never changes the
+    plan."""
+    ground_cells: GroundOptions = field(default_factory=GroundOptions)
+    """Cell size and POD model of the segment table."""
 
     def __post_init__(self) -> None:
         check_integer("views", self.views, 1)
+        check_segments_path(self.segments)
         check_integer("seed", self.seed, 0)
         check_choice("fitness", self.fitness, FITNESS_KINDS)
         check_choice("roi", self.roi, ROI_KINDS)
@@ -120,10 +134,14 @@ def source_fingerprint_options(source: CameraSource) -> dict:
     """A camera source's reading options as JSON types, for the input fingerprint."""
     model = source.camera_model
     origin = source.origin
-    return {"camera_model": None if model is None else
-            [model.width_px, model.height_px, model.focal_px, model.cx_px, model.cy_px],
-            "origin": None if origin is None else
-            [origin.lat_deg, origin.lon_deg, origin.alt_m]}
+    frame = source.frame
+    options = {"camera_model": None if model is None else
+               [model.width_px, model.height_px, model.focal_px, model.cx_px, model.cy_px],
+               "origin": None if origin is None else
+               [origin.lat_deg, origin.lon_deg, origin.alt_m]}
+    if frame is not None and frame.crs is not None:
+        options["frame"] = [frame.crs, *frame.offset_m]
+    return options
 
 
 def input_files(mesh: Path, cameras: CameraSource, model: SceneModel) -> list[Path]:
@@ -138,6 +156,8 @@ def run_plan(mesh: Path, cameras: CameraSource, options: PlanOptions, out: Path,
     fingerprint = input_fingerprint("plan", input_files(mesh, cameras, options.model), {
         **options.fingerprint_options(), **source_fingerprint_options(cameras)})
     inputs = load_planning_inputs(mesh, cameras, options.model)
+    segments = prepare_plan_segments(options.segments, inputs.scene, inputs.frame, mesh,
+                                     options.ground_cells)
     out_dir = ensure_writable_dir(out)
     placed, camera_file = inputs.placed, inputs.camera_file
     bounds = default_bounds(inputs.scene, options.area_m, options.z_range_m,
@@ -160,6 +180,12 @@ def run_plan(mesh: Path, cameras: CameraSource, options: PlanOptions, out: Path,
                       on_view=on_view, on_generation=listener.generation,
                       first_step=first_step, view_names=names, done=done)
     written = write_plan_outputs(out_dir, plan, camera_file, placed)
+    if segments is not None:
+        written += write_plan_segments(out_dir, segments, inputs.scene,
+                                       [r.camera for r in placed],
+                                       [v.camera for v in plan.views], options.n_threads,
+                                       f"Ground coverage: before and after {len(plan.views)} "
+                                       "planned views")
     return PlanRun(plan, out_dir, written)
 
 
@@ -170,7 +196,7 @@ def write_plan_outputs(out_dir: Path, plan: Plan, camera_file: CameraFile,
     from nbvplan.report.figures import convergence_figure, representative_steps
 
     write_camera_file(out_dir / PLAN_NAME, plan_camera_file(
-        plan.views, camera_file.intrinsics, placed, camera_file.origin))
+        plan.views, camera_file.intrinsics, placed, camera_file.frame))
     written = [out_dir / PLAN_NAME]
     if plan.views and plan.views[0].history:
         by_step = {view.step: view for view in plan.views}

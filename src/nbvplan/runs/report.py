@@ -18,7 +18,9 @@ Where the page's content comes from:
   point (:func:`nbvplan.runs.export.takeoff_point`, as export finds it with ``--mesh``) with
   ``--seed``: the order ``nbvplan export`` flies with the same options, before the mesh checks
   that export runs with ``--mesh``.
-- Figures: every PNG in the folder, embedded.
+- Search segments: ``segments.csv`` and its map ``segments_map.png``, when ``plan`` or
+  ``select`` wrote them (``--segments``).
+- Figures: every other PNG in the folder, embedded.
 """
 
 from __future__ import annotations
@@ -50,6 +52,9 @@ from nbvplan.visibility import VertexVisibility
 RENDER_SCALE = 0.25
 """Renders in the page are this fraction of each camera's image size (160 x 120 for the
 simulator's 640 x 480): about 13 kB of PNG each, enough to recognise what a view shows."""
+
+SEGMENTS_MAP = "segments_map.png"
+"""The segment map that ``plan``/``select`` write beside ``segments.csv``."""
 
 TaskStarter = Callable[[str, int], Callable[[int], None]]
 """``on_task(name, total)`` announces a step of ``total`` items and returns ``advance(n)``."""
@@ -90,9 +95,13 @@ def run_report(folder: Path, out: Path, mesh: Path | None = None,
     if not folder.is_dir():
         raise InputError(str(folder), "", "is not a folder; give the --out folder of plan, "
                          "select, simulate or demo")
-    figures = tuple((path.name, _read_bytes(path)) for path in sorted(folder.glob("*.png")))
-    ranking_csv, summary_md = (_read_text(folder / name) if (folder / name).is_file() else None
-                               for name in ("ranking.csv", "summary.md"))
+    figures = tuple((path.name, _read_bytes(path)) for path in sorted(folder.glob("*.png"))
+                    if path.name != SEGMENTS_MAP)
+    ranking_csv, summary_md, segments_csv = (
+        _read_text(folder / name) if (folder / name).is_file() else None
+        for name in ("ranking.csv", "summary.md", "segments.csv"))
+    segments_map = (_read_bytes(folder / SEGMENTS_MAP)
+                    if segments_csv is not None and (folder / SEGMENTS_MAP).is_file() else None)
     if (folder / "plan.json").is_file():
         content = _plan_folder(folder, mesh)
     elif (folder / "results.json").is_file():
@@ -112,6 +121,7 @@ def run_report(folder: Path, out: Path, mesh: Path | None = None,
         faces=scene.faces, initial=content.initial, initial_counts=content.initial_counts,
         view_sets=view_sets, ground_vertex_ids=_ground_vertex_ids(scene),
         figures=figures, ranking_csv=ranking_csv, summary_md=summary_md,
+        segments_csv=segments_csv, segments_map_png=segments_map,
         mesh_source=content.mesh_source, max_faces=max_faces)
     page = report_html(inputs)
     write_text_atomic(out, page)

@@ -55,7 +55,7 @@ class PlanProgress:
     def save(self, view: PlannedView) -> None:
         self.finished.append(view)
         write_camera_file(self.out_dir / PLAN_NAME, plan_camera_file(
-            self.finished, self.camera_file.intrinsics, self.placed, self.camera_file.origin))
+            self.finished, self.camera_file.intrinsics, self.placed, self.camera_file.frame))
         state: dict = {"views": [v.camera.name for v in self.finished]}
         if self.rng is not None:
             state["rng"] = rng_state(self.rng)

@@ -3,7 +3,8 @@
 Writes ``plan.json`` and ``checkpoint.json`` after every pick, and at the end
 ``ranking.csv``, the coverage of the initial cameras and of initial + selected as coloured
 PLYs (``coverage_initial.ply``, ``coverage_selected.ply``) and the two top-down pictures side
-by side (``coverage.png``).
+by side (``coverage.png``); with search segments, their table and map before and after the
+selected photos (``segments.csv``, ``segments.json``, ``segments_map.png``).
 """
 
 from __future__ import annotations
@@ -23,6 +24,12 @@ from nbvplan.io.checkpoint import input_fingerprint
 from nbvplan.io.mesh import write_ply
 from nbvplan.io.plan_file import write_ranking_csv
 from nbvplan.planner import ROI_KINDS, Plan, PlannedView, PlannerConfig, select_views
+from nbvplan.runs.coverage import (
+    GroundOptions,
+    check_segments_path,
+    prepare_plan_segments,
+    write_plan_segments,
+)
 from nbvplan.runs.inputs import (
     CameraSource,
     SceneModel,
@@ -53,9 +60,14 @@ class SelectOptions:
     """What the planner makes of the mesh: the ground under it and its canopy."""
     n_threads: int | None = None
     """Threads; None = every core."""
+    segments: Path | None = None
+    """Search segments (GeoJSON or KML polygons) to write the table for."""
+    ground_cells: GroundOptions = field(default_factory=GroundOptions)
+    """Cell size and POD model of the segment table."""
 
     def __post_init__(self) -> None:
         check_integer("views", self.views, 1)
+        check_segments_path(self.segments)
         check_choice("fitness", self.fitness, FITNESS_KINDS)
         check_choice("roi", self.roi, ROI_KINDS)
         if self.n_threads is not None:
@@ -88,8 +100,9 @@ def run_select(mesh: Path, cameras: CameraSource, candidates: CameraSource,
     camera_file = inputs.camera_file
     # Geotagged candidates go into the frame of the cameras already placed.
     candidate_file = read_camera_source(candidates, role="candidate",
-                                        origin=candidates.origin or camera_file.origin,
-                                        photo_frame=inputs.photo_frame)
+                                        frame=candidates.frame or inputs.frame)
+    segments = prepare_plan_segments(options.segments, inputs.scene, inputs.frame, mesh,
+                                     options.ground_cells)
     out_dir = ensure_writable_dir(out)
     placed = inputs.placed
     placed_names = {r.camera.name for r in placed}
@@ -122,6 +135,11 @@ def run_select(mesh: Path, cameras: CameraSource, candidates: CameraSource,
     written.append(out_dir / "ranking.csv")
     shares, coverage_files = write_selection_coverage(out_dir, inputs.scene, plan,
                                                       options.n_threads)
+    if segments is not None:
+        coverage_files += write_plan_segments(
+            out_dir, segments, inputs.scene, [r.camera for r in placed],
+            [v.camera for v in plan.views], options.n_threads,
+            f"Ground coverage: before and after {len(plan.views)} selected photos")
     return SelectRun(plan, len(pool), len(candidate_file.cameras) - len(pool), *shares,
                      out_dir, (*written, *coverage_files))
 

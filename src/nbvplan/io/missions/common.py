@@ -1,17 +1,24 @@
 """What every mission format shares: the geodetic waypoints, altitudes, headings, footprints.
 
 A :class:`Mission` is the flight of a :class:`~nbvplan.flight.Route` in geographic terms: the climb
-point above home, the views in route order, the climb point again. Positions go from the local
-ENU frame to WGS84 in one place, :func:`geodetic_from_enu` (``pymap3d.enu2geodetic``, the frame's
-origin at ``GeoOrigin``).
+point above home, the views in route order, the climb point again. Positions, headings and
+footprints go from the mesh frame to WGS84 in one place, :func:`geodetic_from_local`, through
+the plan's :class:`~nbvplan.io.frames.MeshFrame` (local ENU about an origin, or a projected CRS
+less an offset, both through PROJ); a heading is turned from the frame's +y axis to true north
+at its waypoint (the meridian convergence).
 
-Altitudes (``Mission.altitude``):
+Altitudes (``Mission.altitude``), from each point's height in the frame's datum
+(:meth:`MeshFrame.heights_m <nbvplan.io.frames.MeshFrame.heights_m>`: in ENU the origin's
+``alt_m`` plus the height along the ellipsoid's normal, in a projected frame z plus the
+offset):
 
-- ``"relative"`` (default): metres above the take-off point (home), the geodetic height of each
-  point minus that of home.
-- ``"amsl"``: the geodetic height of each point, i.e. the origin's ``alt_m`` plus the height in
-  the local frame (and the Earth's curvature): metres above mean sea level when the origin's
-  altitude is above mean sea level.
+- ``"relative"`` (default): metres above the take-off point (home), each point's height minus
+  home's.
+- ``"amsl"``: each point's height: metres above mean sea level when the frame's heights are
+  (an ENU origin whose altitude is, a 2D CRS whose source heights are, exactly so for a
+  compound CRS with a vertical datum such as EGM96). A frame with ellipsoidal heights (a 3D
+  projected CRS) is refused: turning them into heights above mean sea level needs a geoid
+  model, which nbvplan does not fetch.
 
 Every writer states the mode in the file (a frame number, a mode field, a description or a
 property).
@@ -29,12 +36,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import pymap3d
 
 from nbvplan.camera import Camera
 from nbvplan.errors import InputError
 from nbvplan.flight import FlightConfig, Route
-from nbvplan.io.cameras import GeoOrigin
+from nbvplan.io.frames import GeoOrigin, MeshFrame
 from nbvplan.scene import Scene
 
 KML_NS = "http://www.opengis.net/kml/2.2"
@@ -67,14 +73,16 @@ class MissionWaypoint:
     step: int | None
     """The planning step of a view; None for the climb point."""
     position_w: np.ndarray
-    """(3,) float64, metres, local ENU: where the drone flies (after any safety lift)."""
+    """(3,) float64, metres, mesh frame: where the drone flies (after any safety lift)."""
     lat_deg: float
     lon_deg: float
     altitude_m: float
     """Altitude in the mission's :attr:`Mission.altitude` mode."""
     heading_deg: float
-    """Compass heading in [0, 360): degrees clockwise from north. The climb point takes the
-    heading of the view next to it, so that the drone turns while it is still high."""
+    """Compass heading in [0, 360): degrees clockwise from true north at the waypoint (the
+    camera's yaw against the frame's +y, turned by the meridian convergence there). The climb
+    point takes the heading of the view next to it, so that the drone turns while it is still
+    high."""
     pitch_deg: float
     """Gimbal pitch in degrees, 0 = horizon, -90 = nadir (the neighbouring view's for the
     climb point)."""
@@ -88,19 +96,34 @@ class Mission:
     """A checked, ordered flight ready to be written in any format."""
 
     name: str
-    origin: GeoOrigin
+    frame: MeshFrame
+    """The mesh frame the route was planned in."""
     altitude: str
     """One of :data:`ALTITUDE_MODES`."""
     home_lat_deg: float
     home_lon_deg: float
     home_height_m: float
-    """Geodetic height of home (the origin's datum), metres."""
+    """Height of home in the frame's datum, metres (:attr:`MeshFrame.height_kind`)."""
     home_altitude_m: float
     """Home's altitude in the mission's mode (0 when relative)."""
     waypoints: tuple[MissionWaypoint, ...]
     """The climb point, the views in flight order, the climb point."""
     flight: FlightConfig
     """Speeds and times the route was planned with."""
+    home_w: np.ndarray
+    """(3,) float64, metres, mesh frame: the take-off point."""
+
+    @property
+    def origin(self) -> GeoOrigin | None:
+        """The ENU frame's origin (None in a projected frame)."""
+        return self.frame.origin
+
+    def home_ellipsoidal_height_m(self) -> float:
+        """WGS84 ellipsoidal height of home, metres: home's height where the frame's heights
+        are ellipsoidal or as given, else through PROJ's geoid model.
+
+        Raises InputError (``crs``) where that model is not on this machine."""
+        return float(self.frame.ellipsoidal_heights_m(self.home_w[None, :])[0])
 
     @property
     def views(self) -> list[MissionWaypoint]:
@@ -116,28 +139,40 @@ class Mission:
         """The altitude mode in words, for the files that carry a description."""
         if self.altitude == "relative":
             return "altitudes in metres above the take-off point (home)"
-        return (f"altitudes in metres above mean sea level (origin altitude "
-                f"{self.origin.alt_m:g} m plus height in the local frame)")
+        return f"altitudes in metres above mean sea level ({amsl_reference(self.frame)})"
 
 
-def geodetic_from_enu(points_w: np.ndarray, origin: GeoOrigin
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Local ENU points to WGS84.
+def amsl_reference(frame: MeshFrame) -> str:
+    """What an ``amsl`` altitude is in ``frame``, in words (see the module docstring)."""
+    if frame.origin is not None:
+        return f"origin altitude {frame.origin.alt_m:g} m plus height in the local frame"
+    if frame.height_kind == "orthometric":
+        return f"the heights of {frame.describe()}"
+    return f"the heights of {frame.describe()}, as its source gave them"
+
+
+def geodetic_from_local(points_w: np.ndarray, frame: MeshFrame
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mesh-frame points to WGS84 (:meth:`MeshFrame.geodetic_from_local
+    <nbvplan.io.frames.MeshFrame.geodetic_from_local>`).
 
     Parameters
     ----------
-    points_w : (N, 3) float, metres: east, north, up from the origin
-    origin : the frame's origin; its ``alt_m`` is the height of the ENU origin
+    points_w : (N, 3) float, metres, mesh frame
+    frame : where the mesh frame lies
 
     Returns
     -------
-    lat_deg, lon_deg, height_m : (N,) float64 each; height in the datum of ``origin.alt_m``
+    lat_deg, lon_deg, height_m : (N,) float64 each; height in the frame's datum
     """
     points = np.asarray(points_w, dtype=np.float64).reshape(-1, 3)
-    lat, lon, height = pymap3d.enu2geodetic(points[:, 0], points[:, 1], points[:, 2],
-                                            origin.lat_deg, origin.lon_deg, origin.alt_m)
-    return np.asarray(lat, dtype=np.float64), np.asarray(lon, dtype=np.float64), \
-        np.asarray(height, dtype=np.float64)
+    return frame.geodetic_from_local(points)
+
+
+def geodetic_from_enu(points_w: np.ndarray, origin: GeoOrigin
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Local ENU points about ``origin`` to WGS84 (:func:`geodetic_from_local` in ENU)."""
+    return geodetic_from_local(points_w, MeshFrame.enu(origin))
 
 
 def compass_heading_deg(yaw_deg: float) -> float:
@@ -182,7 +217,7 @@ def camera_footprint_w(camera: Camera, scene: Scene | None = None, ground_z_m: f
 
 
 def build_mission(cameras: Sequence[Camera], steps: Sequence[int], route: Route,
-                  origin: GeoOrigin, altitude: str = "relative",
+                  frame: MeshFrame | GeoOrigin, altitude: str = "relative",
                   scene: Scene | None = None, name: str = "nbvplan mission",
                   footprint_range_m: float = DEFAULT_FOOTPRINT_RANGE_M) -> Mission:
     """The mission of a route over planned cameras.
@@ -192,26 +227,32 @@ def build_mission(cameras: Sequence[Camera], steps: Sequence[int], route: Route,
     cameras, steps : the views in the route's input (planned) order, with their steps
     route : from :func:`nbvplan.flight.plan_route` over these views; its lifted positions are
         flown, and footprints are computed from them
-    origin : geographic position of the local frame's origin
+    frame : where the mesh frame lies (a GeoOrigin: local ENU about it)
     altitude : one of :data:`ALTITUDE_MODES`
     scene : footprints hit the mesh when given, else the plane at home's height
 
     Raises
     ------
     InputError
-        An unknown altitude mode, mismatched lengths, a route with no view, or a waypoint below
-        the take-off point (``route``: the view, its height and home's).
+        An unknown altitude mode, ``amsl`` in a frame with ellipsoidal heights, mismatched
+        lengths, a route with no view, or a waypoint below the take-off point (``route``: the
+        view, its height and home's).
     """
     if altitude not in ALTITUDE_MODES:
         raise InputError("", "altitude", f"must be one of {', '.join(ALTITUDE_MODES)}; "
                          f"got {altitude!r}")
+    frame = frame if isinstance(frame, MeshFrame) else MeshFrame.enu(frame)
+    if altitude == "amsl" and frame.height_kind == "ellipsoidal":
+        raise InputError("", "altitude", f"amsl: the heights of {frame.describe()} are "
+                         "ellipsoidal, and heights above mean sea level need a geoid model "
+                         "nbvplan does not fetch; export with --altitude relative")
     if not (len(cameras) == len(steps) == len(route.names)):
         raise InputError("", "cameras", "cameras, steps and the route's views differ in number")
     if not route.order:
         raise InputError("", "route", "has no view to fly")
     order = list(route.order)
     points = np.vstack([route.climb_w, route.positions_w[order], route.climb_w, route.home_w])
-    lat, lon, height = geodetic_from_enu(points, origin)
+    lat, lon, height = geodetic_from_local(points, frame)
     # Millimetres: far below GNSS accuracy, and it spares pilots the float noise of the
     # round trip through the ellipsoid (409.99999999940957 for 410).
     height = np.round(height, ALTITUDE_DECIMALS)
@@ -219,6 +260,8 @@ def build_mission(cameras: Sequence[Camera], steps: Sequence[int], route: Route,
     relative = np.round(height - home_height, ALTITUDE_DECIMALS)
     altitudes = relative if altitude == "relative" else height
     flown = [cameras[i] for i in order]
+    yaws = [camera.yaw_deg for camera in [flown[0], *flown, flown[-1]]]
+    headings = frame.compass_headings_deg(yaws, points[:-1])
     below = np.flatnonzero(relative < 0)
     if len(below):
         row = int(below[np.argmin(relative[below])])
@@ -235,24 +278,24 @@ def build_mission(cameras: Sequence[Camera], steps: Sequence[int], route: Route,
             lifted = camera.with_pose(points[row], camera.pitch_deg, camera.yaw_deg)
             ground = camera_footprint_w(lifted, scene, float(route.home_w[2]),
                                         footprint_range_m)
-            footprint = _lonlat_ring(ground, origin)
+            footprint = _lonlat_ring(ground, frame)
         waypoints.append(MissionWaypoint(
             name=camera.name if is_view else (TAKEOFF_NAME if row == 0 else RETURN_NAME),
             takes_photo=is_view, step=int(steps[order[row - 1]]) if is_view else None,
             position_w=points[row].copy(), lat_deg=float(lat[row]), lon_deg=float(lon[row]),
-            altitude_m=float(altitudes[row]), heading_deg=compass_heading_deg(camera.yaw_deg),
+            altitude_m=float(altitudes[row]), heading_deg=float(headings[row]),
             pitch_deg=camera.pitch_deg, footprint_lonlat=footprint))
-    return Mission(name=name, origin=origin, altitude=altitude, home_lat_deg=float(lat[-1]),
+    return Mission(name=name, frame=frame, altitude=altitude, home_lat_deg=float(lat[-1]),
                    home_lon_deg=float(lon[-1]), home_height_m=home_height,
                    home_altitude_m=float(altitudes[-1]), waypoints=tuple(waypoints),
-                   flight=route.flight)
+                   flight=route.flight, home_w=np.array(route.home_w, dtype=np.float64))
 
 
-def _lonlat_ring(corners_w: np.ndarray, origin: GeoOrigin) -> np.ndarray:
+def _lonlat_ring(corners_w: np.ndarray, frame: MeshFrame) -> np.ndarray:
     """(4, 3) footprint corners -> (5, 2) closed (lon, lat) ring, counterclockwise (RFC 7946)."""
     x, y = corners_w[:, 0], corners_w[:, 1]
     signed_area = 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)
     ring = corners_w if signed_area >= 0 else corners_w[::-1]
-    lat, lon, _ = geodetic_from_enu(ring, origin)
+    lat, lon, _ = geodetic_from_local(ring, frame)
     lonlat = np.column_stack([lon, lat])
     return np.vstack([lonlat, lonlat[:1]])

@@ -12,15 +12,17 @@ Heights. The aircraft flies heights relative to the take-off point: ``waylines.w
 ``executeHeightMode`` ``relativeToStartPoint`` and each ``executeHeight`` in metres above
 take-off, and ``template.kml`` has ``heightMode`` ``relativeToStartPoint`` with each
 ``wpml:height`` the same. DJI's absolute mode would take WGS84 *ellipsoidal* heights, and
-whether the origin's altitude is one is not known offline (a DJI photo's AbsoluteAltitude is
+whether the frame's heights are is not known offline (a DJI photo's AbsoluteAltitude is
 usually above mean sea level, and an OpenDroneMap grid's heights come from the photos): a
 geoid error of tens of metres is not a risk worth taking. The template's
 ``wpml:ellipsoidHeight``, which the specification defines as the WGS84 ellipsoid height of the
 same point (required beside ``wpml:height`` when ``useGlobalHeight`` is 0), is written as such:
-home's geodetic height (:attr:`Mission.home_height_m`: the origin's ``alt_m`` plus home's local
-height, which pymap3d treats as ellipsoidal) plus the point's height above take-off. It is
-exact when the origin's altitude is ellipsoidal and off by the geoid separation (the same for
-every point) when it is above mean sea level; it is never flown, since execution is relative.
+home's ellipsoidal height (:meth:`Mission.home_ellipsoidal_height_m`: home's height in the
+frame's datum, taken as ellipsoidal where the frame's heights are as the source gave them, and
+refused for a frame with heights above mean sea level, a compound CRS, where PROJ has no geoid
+model on this machine) plus the point's height above take-off. It is exact when the frame's
+heights are ellipsoidal and off by the geoid separation (the same for every point) when they
+are above mean sea level; it is never flown, since execution is relative.
 The return-to-home height (``globalRTHHeight``) is the highest waypoint's, at least the take-off
 height.
 
@@ -116,10 +118,9 @@ def _document(mission: Mission, aircraft: DjiAircraft, template: bool) -> bytes:
     document.append(ET.Comment(f" nbvplan: {mission.altitude_reference} "))
     if template:
         document.append(ET.Comment(
-            " nbvplan: wpml:ellipsoidHeight = home's height in the origin's datum "
-            f"({mission.home_height_m:.3f} m; origin altitude {mission.origin.alt_m:g} m) plus "
-            "the height above take-off: the WGS84 ellipsoid height if the origin's altitude "
-            "is ellipsoidal; the aircraft flies wpml:height, above take-off "))
+            " nbvplan: wpml:ellipsoidHeight = home's ellipsoidal height "
+            f"({mission.home_ellipsoidal_height_m():.3f} m; {_height_source(mission)}) plus "
+            "the height above take-off; the aircraft flies wpml:height, above take-off "))
     if template:
         _wpml(document, "author", "nbvplan")
     _mission_config(document, mission, aircraft)
@@ -157,9 +158,22 @@ def _document(mission: Mission, aircraft: DjiAircraft, template: bool) -> bytes:
 
 
 def ellipsoid_height_m(mission: Mission, waypoint: MissionWaypoint) -> float:
-    """``wpml:ellipsoidHeight`` of a waypoint of a relative mission: home's geodetic height
+    """``wpml:ellipsoidHeight`` of a waypoint of a relative mission: home's ellipsoidal height
     plus the height above take-off, metres (see the module docstring)."""
-    return round(mission.home_height_m + waypoint.altitude_m, ALTITUDE_DECIMALS)
+    return round(mission.home_ellipsoidal_height_m() + waypoint.altitude_m, ALTITUDE_DECIMALS)
+
+
+def _height_source(mission: Mission) -> str:
+    frame = mission.frame
+    if frame.origin is not None:
+        return (f"origin altitude {frame.origin.alt_m:g} m plus home's local height: the WGS84 "
+                "ellipsoid height if the origin's altitude is ellipsoidal")
+    if frame.height_kind == "orthometric":
+        return f"from the heights of {frame.describe()} through PROJ's geoid model"
+    if frame.height_kind == "ellipsoidal":
+        return f"the heights of {frame.describe()}"
+    return (f"the heights of {frame.describe()}: the WGS84 ellipsoid height if its source's "
+            "heights are ellipsoidal")
 
 
 def _mission_config(parent: ET.Element, mission: Mission, aircraft: DjiAircraft) -> None:
