@@ -13,7 +13,13 @@ from typer.testing import CliRunner
 
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.cli import app
-from nbvplan.io.cameras import CameraFile, CameraRecord, GeoOrigin, write_camera_file
+from nbvplan.io.cameras import (
+    CameraFile,
+    CameraRecord,
+    GeoOrigin,
+    read_camera_file,
+    write_camera_file,
+)
 from nbvplan.io.mesh import write_ply
 
 K = Intrinsics.from_hfov(160, 120, 70.0)
@@ -62,7 +68,7 @@ def test_qgc_export_flies_every_planned_view_once(plan, tmp_path):
     out = tmp_path / "mission.plan"
     result = run(plan, "--format", "qgc", "--out", out)
     assert result.exit_code == 0, result.output
-    assert "route: 4 views" in result.output and "saved" in result.output
+    assert "route: 4 views" in result.output and "% shorter" in result.output
     assert "home: (5.00, 5.00, 0.00) m, below the first initial camera" in result.output
     assert "MNT_MODE_IN" in result.output
     lat, lon, _ = geodesy.enu2geodetic(5.0, 5.0, 0.0, ORIGIN.lat_deg, ORIGIN.lon_deg,
@@ -94,7 +100,7 @@ def test_qgc_export_flies_every_planned_view_once(plan, tmp_path):
                                              ("geojson", ".geojson")])
 def test_every_format_is_written(plan, tmp_path, fmt, suffix):
     out = tmp_path / f"mission{suffix}"
-    result = run(plan, "--format", fmt, "--out", out, "--drone", "m30")
+    result = run(plan, "--format", fmt, "--out", out, "--drone-model", "m30")
     assert result.exit_code == 0, result.output
     data = out.read_bytes()
     if fmt == "wpl":
@@ -180,7 +186,7 @@ def test_unwritable_output_is_one_line(plan, tmp_path):
     (["--format", "litchi", "--altitude", "amsl"], "--altitude"),
     (["--format", "qgc", "--altitude", "agl"], "--altitude"),
     (["--format", "qgc", "--autopilot", "inav"], "--autopilot"),
-    (["--format", "wpml", "--drone", "mini"], "--drone"),
+    (["--format", "wpml", "--drone-model", "mini"], "--drone-model"),
     (["--format", "qgc", "--speed", "0"], "--speed"),
     (["--format", "qgc", "--clearance", "-1"], "--clearance"),
     (["--format", "qgc", "--battery-s", "0"], "--battery-s"),
@@ -289,3 +295,34 @@ def test_ardupilot_notes_and_the_older_photo_command(plan, tmp_path):
     assert commands.count(203) == 4 and 2000 not in commands
     one_line_error(run(plan, "--format", "wpl", "--out", out, "--photo-command", "shutter"),
                    "--photo-command")
+
+
+def test_sorties_split_the_views_over_drones_within_the_battery(plan, tmp_path):
+    out = tmp_path / "sorties"
+    result = run(plan, "--format", "qgc", "--drones", 2, "--battery-s", 600, "--reserve", 0.2,
+                 "--out", out)
+    assert result.exit_code == 0, result.output
+    summary = json.loads((out / "sorties.json").read_text())
+    names = [r.camera.name for r in read_camera_file(plan).cameras if r.role == "planned"]
+    flown = [view for sortie in summary["sorties"] for view in sortie["views"]]
+    assert sorted(flown) == sorted(names) and summary["dropped"] == []
+    assert 1 <= len(summary["sorties"]) <= 2
+    for sortie in summary["sorties"]:
+        assert sortie["flight_time_s"] <= 600 * 0.8
+        assert sortie["battery_share"] == pytest.approx(sortie["flight_time_s"] / 600, abs=1e-3)
+        mission = json.loads((out / sortie["file"]).read_text())
+        assert mission["fileType"] == "Plan"
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        [s["file"] for s in summary["sorties"]] + ["sorties.json"])
+    # A budget that holds one view per sortie: the rest are dropped and named.
+    tight = run(plan, "--format", "qgc", "--drones", 2, "--battery-s", 36, "--out",
+                tmp_path / "tight")
+    assert tight.exit_code == 0, tight.output
+    dropped = json.loads((tmp_path / "tight" / "sorties.json").read_text())["dropped"]
+    assert dropped and all(f"dropped {name}" in tight.output for name in dropped)
+
+
+def test_sorties_need_a_folder(plan, tmp_path):
+    (tmp_path / "file.plan").write_text("x")
+    result = run(plan, "--format", "qgc", "--drones", 2, "--out", tmp_path / "file.plan")
+    assert result.exit_code == 2 and "folder" in result.output

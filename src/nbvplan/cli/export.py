@@ -33,6 +33,7 @@ EXPORT_DEFAULTS = ExportOptions()
 FLIGHT_DEFAULTS = FlightConfig()
 SAFETY_DEFAULTS = SafetyConfig()
 EXPORT_OPTION_NAMES = {"cruise_speed_m_s": "--speed", "max_flight_time_s": "--battery-s",
+                       "drone_model": "--drone-model",
                        "clearance_m": "--clearance", "min_agl_m": "--min-agl",
                        "fmt": "--format", "home_m": "--home", **FRAME_OPTION_NAMES}
 
@@ -66,9 +67,17 @@ def export(
         "--photo-command", help="qgc and wpl: image-start-capture (MAV_CMD_IMAGE_START_CAPTURE: "
         "PX4, ArduPilot 4.4 or later) or digicam-control (MAV_CMD_DO_DIGICAM_CONTROL: "
         "ArduPilot before 4.4).")] = EXPORT_DEFAULTS.photo_command,
-    drone: Annotated[str, typer.Option(
-        "--drone", help="m3e (Mavic 3 Enterprise), m30, m300 or m350 (wpml).")
-    ] = EXPORT_DEFAULTS.drone,
+    drone_model: Annotated[str, typer.Option(
+        "--drone-model", help="m3e (Mavic 3 Enterprise), m30, m300 or m350 (wpml).")
+    ] = EXPORT_DEFAULTS.drone_model,
+    drones: Annotated[int, typer.Option(
+        "--drones", help="Sorties to split the views over (drones, or batteries), each from "
+        "home and back within --battery-s less the reserve, the longest as short as it can be "
+        "(OR-Tools); above 1, --out is a folder: one mission per sortie and sorties.json.")
+    ] = EXPORT_DEFAULTS.drones,
+    reserve: Annotated[float, typer.Option(
+        "--reserve", help="Share of --battery-s kept in reserve at landing, 0 to 0.9.")
+    ] = EXPORT_DEFAULTS.reserve,
     clearance: Annotated[float, typer.Option(
         "--clearance", help="Smallest distance to the mesh, metres.")
     ] = SAFETY_DEFAULTS.clearance_m,
@@ -94,7 +103,8 @@ def export(
         flight = FlightConfig(cruise_speed_m_s=speed, max_flight_time_s=battery_s)
         safety = SafetyConfig(clearance_m=clearance, min_agl_m=min_agl)
         options = ExportOptions(
-            fmt=fmt, autopilot=autopilot, photo_command=photo_command, drone=drone,
+            fmt=fmt, autopilot=autopilot, photo_command=photo_command, drone_model=drone_model,
+            drones=drones, reserve=reserve,
             altitude=altitude, home_m=_parse_home(home),
             frame=parse_frame(origin, crs, offset), flight=flight, safety=safety, seed=seed)
 
@@ -115,7 +125,7 @@ def export(
                              "point"), highlight=False, soft_wrap=True)
     for note in run.notes:
         console.print(f"[yellow]note:[/] {escape(note)}", highlight=False, soft_wrap=True)
-    _print_summary(run.route, out, fmt)
+    _print_summary(run, fmt)
 
 
 def _parse_home(text: str | None) -> tuple[float, ...] | None:
@@ -125,15 +135,28 @@ def _parse_home(text: str | None) -> tuple[float, ...] | None:
     return parse_numbers(text, 3, "--home")
 
 
-def _print_summary(route, out: Path, fmt: str) -> None:
-    n_views = len(route.order)
-    out_console.print(
-        f"route: {n_views} views; planned order {route.planned_length_m:.1f} m, route "
-        f"{route.length_m:.1f} m (saved {100 * route.saved_fraction:.1f} %); "
-        f"estimated flight time {route.flight_time_s:.0f} s "
-        f"({route.flight_time_s / 60:.1f} min); {len(route.dropped)} dropped",
-        highlight=False, soft_wrap=True)
-    for dropped in route.dropped:
-        out_console.print(escape(f"dropped {dropped.name}: {dropped.reason}"), highlight=False,
-                          soft_wrap=True)
-    out_console.print(escape(f"wrote {out} ({fmt})"), highlight=False, soft_wrap=True)
+def _print_summary(run, fmt: str) -> None:
+    for number, route in enumerate(run.routes, start=1):
+        name = f"sortie {number}" if len(run.routes) > 1 else "route"
+        out_console.print(
+            f"{name}: {len(route.order)} view{'s' if len(route.order) != 1 else ''}, "
+            f"{route.length_m:.1f} m, estimated flight time "
+            f"{route.flight_time_s:.0f} s ({route.flight_time_s / 60:.1f} min)",
+            highlight=False, soft_wrap=True)
+        for dropped in route.dropped:
+            out_console.print(escape(f"dropped {dropped.name}: {dropped.reason}"),
+                              highlight=False, soft_wrap=True)
+    flown = sum(route.length_m for route in run.routes)
+    if len(run.routes) == 1:
+        saved = 1.0 - flown / run.plan_order_length_m if run.plan_order_length_m else 0.0
+        how = f"{100 * saved:.1f} % shorter"
+    else:
+        how = f"in {len(run.routes)} sorties, the longest " \
+              f"{max(r.flight_time_s for r in run.routes):.0f} s"
+    out_console.print(f"the planned order in one flight: {run.plan_order_length_m:.1f} m; "
+                      f"flown: {flown:.1f} m ({how})", highlight=False, soft_wrap=True)
+    for name in run.dropped_by_split:
+        out_console.print(escape(f"dropped {name}: no sortie can hold it within the battery"),
+                          highlight=False, soft_wrap=True)
+    out_console.print(escape(f"wrote {', '.join(str(p) for p in run.written)} ({fmt})"),
+                      highlight=False, soft_wrap=True)

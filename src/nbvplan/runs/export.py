@@ -24,16 +24,26 @@ footprint goes through it (:class:`~nbvplan.io.frames.MeshFrame`, PROJ).
 
 from __future__ import annotations
 
+import dataclasses
+import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from nbvplan.checks import check_choice, check_integer
+from nbvplan.checks import check_choice, check_integer, check_number
 from nbvplan.errors import InputError
-from nbvplan.flight import FlightConfig, Route, SafetyConfig, plan_route, surface_heights_m
-from nbvplan.io.atomic import ensure_writable_dir
+from nbvplan.flight import (
+    FlightConfig,
+    Route,
+    SafetyConfig,
+    path_length_m,
+    plan_route,
+    surface_heights_m,
+)
+from nbvplan.flight.sorties import split_sorties
+from nbvplan.io.atomic import ensure_writable_dir, write_text_atomic
 from nbvplan.io.cameras import CameraRecord, GeoOrigin, read_camera_file
 from nbvplan.io.frames import MeshFrame, as_frame, mesh_georeference
 from nbvplan.io.mesh import load_scene
@@ -44,6 +54,7 @@ from nbvplan.io.missions import (
     DRONES,
     FORMATS,
     PHOTO_COMMANDS,
+    SUFFIXES,
     Mission,
     build_mission,
     write_mission,
@@ -61,8 +72,11 @@ class ExportOptions:
     """One of :data:`~nbvplan.io.missions.AUTOPILOTS` (qgc and wpl)."""
     photo_command: str = "image-start-capture"
     """One of :data:`~nbvplan.io.missions.PHOTO_COMMANDS` (qgc and wpl)."""
-    drone: str = "m3e"
+    drone_model: str = "m3e"
     """One of :data:`~nbvplan.io.missions.DRONES` (wpml)."""
+    drones: int = 1
+    """Sorties the views are split over (drones, or batteries of one drone), each within the
+    battery budget; with more than one the output is a folder of one mission per sortie."""
     altitude: str = "relative"
     """One of :data:`~nbvplan.io.missions.ALTITUDE_MODES`."""
     home_m: tuple[float, ...] | None = None
@@ -74,14 +88,19 @@ class ExportOptions:
     """The mesh frame, for a plan that records none."""
     flight: FlightConfig = field(default_factory=FlightConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+    reserve: float = 0.0
+    """Share of the battery budget kept in reserve: each sortie flies within
+    ``max_flight_time_s * (1 - reserve)``; in [0, 0.9]."""
     seed: int = 0
     """Seed of the route search's random restarts."""
 
     def __post_init__(self) -> None:
         check_choice("format", self.fmt, FORMATS)
+        object.__setattr__(self, "reserve", check_number("reserve", self.reserve, 0.0, 0.9))
         check_choice("autopilot", self.autopilot, AUTOPILOTS)
         check_choice("photo_command", self.photo_command, PHOTO_COMMANDS)
-        check_choice("drone", self.drone, tuple(DRONES))
+        check_choice("drone_model", self.drone_model, tuple(DRONES))
+        check_integer("drones", self.drones, 1, 100)
         check_choice("altitude", self.altitude, ALTITUDE_MODES)
         check_integer("seed", self.seed, 0)
         frame = as_frame(self.origin, self.frame)
@@ -108,6 +127,14 @@ class ExportRun:
     out: Path
     frame: MeshFrame | None = None
     """The mesh frame the mission was converted through."""
+    routes: tuple[Route, ...] = ()
+    """Every sortie's checked flight (``route`` is the first)."""
+    dropped_by_split: tuple[str, ...] = ()
+    """Views no sortie could hold within the battery, lowest value first."""
+    written: tuple[Path, ...] = ()
+    """The files written."""
+    plan_order_length_m: float = 0.0
+    """Length of one flight through every view in the plan's order, for comparison."""
 
 
 def run_export(plan: Path, out: Path, options: ExportOptions, mesh: Path | None = None,
@@ -116,9 +143,15 @@ def run_export(plan: Path, out: Path, options: ExportOptions, mesh: Path | None 
     called once the route is checked, before an unsafe one is refused."""
     if options.home_m is not None and len(options.home_m) == 2 and mesh is None:
         raise InputError("--home", "", "X,Y alone takes Z from the mesh: give --mesh, or X,Y,Z")
-    if out.is_dir():
-        raise InputError(str(out), "--out", "is a folder; give a file name")
-    ensure_writable_dir(out.parent)
+    if options.drones == 1:
+        if out.is_dir():
+            raise InputError(str(out), "--out", "is a folder; give a file name")
+        ensure_writable_dir(out.parent)
+    else:
+        if out.exists() and not out.is_dir():
+            raise InputError(str(out), "--out", "with --drones above 1 the missions go into a "
+                             "folder: give a folder")
+        ensure_writable_dir(out)
     camera_file = read_camera_file(plan)
     planned = sorted((r for r in camera_file.cameras if r.role == "planned"),
                      key=lambda r: r.step)
@@ -135,34 +168,104 @@ def run_export(plan: Path, out: Path, options: ExportOptions, mesh: Path | None 
         None, camera_file.frame)
     scene = load_scene(mesh) if mesh is not None else None
     home_w, home_found = takeoff_point(options.home_m, scene, camera_file.cameras)
-    route = plan_route([r.camera.name for r in planned],
-                       [r.camera.position_m for r in planned], view_values(planned),
-                       np.random.default_rng(options.seed), home_w, options.flight, scene,
-                       options.safety)
-    if on_route is not None:
-        on_route(route)
-    if route.unresolved:
-        raise InputError("--home", "", "the flight is not safe (see above); nothing written")
-    if not route.order:
+    values = view_values(planned)
+    positions = np.array([r.camera.position_m for r in planned])
+
+    def _route(order: list[int]) -> Route:
+        """The checked flight through ``planned[order]``, in that order first."""
+        return plan_route([planned[i].camera.name for i in order], positions[order],
+                          values[order], np.random.default_rng(options.seed), home_w,
+                          flight, scene, options.safety)
+
+    budget = options.flight.max_flight_time_s
+    # Every sortie flies within the battery less the reserve.
+    flight = options.flight if budget is None else dataclasses.replace(
+        options.flight, max_flight_time_s=budget * (1.0 - options.reserve))
+    split = split_sorties(positions, values, home_w, options.drones, flight,
+                          rng=np.random.default_rng(options.seed))
+    # One sortie: the solver's order or the planned one, whichever route is shorter once
+    # checked (the solver's tour is usually shorter than 2-opt/Or-opt's, benchmarks/sorties.py).
+    if options.drones == 1:
+        candidates = [list(range(len(planned)))]
+        if split.sorties:
+            candidates.append(list(split.sorties[0]) + list(split.dropped))
+        # More views flown first, then the shorter flight.
+        checked = sorted(((_route(order), order) for order in candidates),
+                         key=lambda pair: (-len(pair[0].order), pair[0].length_m))
+        routed = [(checked[0][1], checked[0][0])]
+    else:
+        routed = [(list(sortie), _route(list(sortie))) for sortie in split.sorties]
+    split_dropped = [] if options.drones == 1 else list(split.dropped)
+    sorties = []
+    for number, (order, route) in enumerate(routed, start=1):
+        if on_route is not None:
+            on_route(route)
+        if route.unresolved:
+            raise InputError("--home", "", "the flight is not safe (see above); nothing "
+                             "written")
+        if route.order:
+            sorties.append((number, order, route))
+    if not sorties:
         raise InputError(str(plan), "cameras", "no view is left to fly (every one dropped)")
-    try:
-        mission = build_mission([r.camera for r in planned], [r.step for r in planned], route,
-                                frame, options.altitude, scene, name=f"nbvplan {plan.stem}")
-        if options.fmt == "wpml":
-            mission.home_ellipsoidal_height_m()  # refused before anything is written
-    except InputError as error:
-        if error.field == "altitude":
-            raise InputError("--altitude", "", error.message) from None
-        if error.field in ("crs", "position"):
-            raise InputError(str(plan), "frame", error.message) from None
-        if error.field != "route":
-            raise
-        raise InputError("--home", "", error.message) from None
-    write_mission(out, mission, options.fmt, options.autopilot, options.drone,
-                  options.photo_command)
-    notes = flight_notes(mission, options.fmt, options.autopilot, options.photo_command)
-    return ExportRun(route, mission, home_w, home_found, tuple(notes), ignored_origin, out,
-                     frame)
+    missions = []
+    for number, order, route in sorties:
+        try:
+            mission = build_mission([planned[i].camera for i in order],
+                                    [planned[i].step for i in order], route, frame,
+                                    options.altitude, scene,
+                                    name=f"nbvplan {plan.stem}"
+                                    + (f" sortie {number}" if options.drones > 1 else ""))
+            if options.fmt == "wpml":
+                mission.home_ellipsoidal_height_m()  # refused before anything is written
+        except InputError as error:
+            if error.field == "altitude":
+                raise InputError("--altitude", "", error.message) from None
+            if error.field in ("crs", "position"):
+                raise InputError(str(plan), "frame", error.message) from None
+            if error.field != "route":
+                raise
+            raise InputError("--home", "", error.message) from None
+        missions.append(mission)
+    written = _write_missions(out, options, missions, sorties, planned, split_dropped, budget)
+    notes = flight_notes(missions[0], options.fmt, options.autopilot, options.photo_command)
+    climb = home_w + np.array([0.0, 0.0, flight.takeoff_height_m])
+    plan_order_m = path_length_m(np.vstack([home_w, climb, positions, climb, home_w]))
+    return ExportRun(sorties[0][2], missions[0], home_w, home_found, tuple(notes),
+                     ignored_origin, out, frame, tuple(s[2] for s in sorties),
+                     tuple(planned[i].camera.name for i in split_dropped), written,
+                     plan_order_m)
+
+
+def _write_missions(out: Path, options: ExportOptions, missions: list[Mission], sorties: list,
+                    planned: list[CameraRecord], dropped: list[int], budget: float | None
+                    ) -> tuple[Path, ...]:
+    """One mission file at ``out``; with several sorties one per sortie in the folder ``out``
+    (``sortie_01`` and so on, in the format's usual suffix) and ``sorties.json``."""
+    if options.drones == 1:
+        write_mission(out, missions[0], options.fmt, options.autopilot, options.drone_model,
+                      options.photo_command)
+        return (out,)
+    written = []
+    entries = []
+    for (number, _, route), mission in zip(sorties, missions, strict=True):
+        path = out / f"sortie_{number:02d}{SUFFIXES[options.fmt]}"
+        write_mission(path, mission, options.fmt, options.autopilot, options.drone_model,
+                      options.photo_command)
+        written.append(path)
+        entries.append({
+            "sortie": number, "file": path.name,
+            "views": [route.names[i] for i in route.order],
+            "dropped": [{"view": d.name, "reason": d.reason} for d in route.dropped],
+            "length_m": round(route.length_m, 2), "flight_time_s": round(route.flight_time_s, 1),
+            "battery_share": (None if budget is None
+                              else round(route.flight_time_s / budget, 4))})
+    summary = {"drones": options.drones, "battery_s": budget, "reserve": options.reserve,
+               "sorties": entries,
+               "dropped": [planned[i].camera.name for i in dropped],
+               "longest_flight_time_s": max(e["flight_time_s"] for e in entries)}
+    write_text_atomic(out / "sorties.json", json.dumps(summary, indent=2) + "\n")
+    written.append(out / "sorties.json")
+    return tuple(written)
 
 
 def takeoff_point(home: tuple[float, ...] | None, scene: Scene | None,
