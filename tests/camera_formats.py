@@ -320,3 +320,19 @@ def _dms(degrees: float) -> tuple[float, float, float]:
     d = math.floor(degrees)
     m = math.floor((degrees - d) * 60)
     return float(d), float(m), (degrees - d - m / 60) * 3600
+
+
+def write_dji_photo(path: Path, position_m, pitch_deg: float, yaw_deg: float, hfov_deg: float,
+                    origin, size: tuple[int, int] = (64, 48)) -> None:
+    """A DJI-style JPEG whose XMP says it was taken at ``position_m`` (local ENU about the
+    GeoOrigin ``origin``) with that gimbal pitch and compass yaw, by a camera of that
+    horizontal field of view (CalibratedFocalLength and optical centre for ``size``)."""
+    lat, lon, height = geodesy.enu2geodetic(*position_m, origin.lat_deg, origin.lon_deg,
+                                            origin.alt_m)
+    width, image_height = size
+    focal_px = width / 2 / math.tan(math.radians(hfov_deg) / 2)
+    xmp = dji_xmp(dji_attributes(lat, lon, height, pitch_deg, yaw_deg,
+                                 CalibratedFocalLength=f"{focal_px:.6f}",
+                                 CalibratedOpticalCenterX=f"{width / 2:.3f}",
+                                 CalibratedOpticalCenterY=f"{image_height / 2:.3f}"))
+    write_dji_jpeg(path, xmp, size=size)

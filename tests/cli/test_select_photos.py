@@ -4,9 +4,8 @@ ranks the oblique photos that look under the crowns above nadir photos the grid 
 import csv
 import math
 
-import geodesy
 import numpy as np
-from camera_formats import dji_attributes, dji_xmp, write_dji_jpeg
+from camera_formats import dji_attributes, dji_xmp, write_dji_jpeg, write_dji_photo
 from conftest import run
 
 from nbvplan.io.cameras import CameraFile, CameraRecord, GeoOrigin, write_camera_file
@@ -18,15 +17,7 @@ PHOTO_SIZE = (64, 48)
 
 
 def write_photo(path, position_m, pitch_deg, yaw_deg, hfov_deg):
-    lat, lon, height = geodesy.enu2geodetic(*position_m, ORIGIN.lat_deg, ORIGIN.lon_deg,
-                                            ORIGIN.alt_m)
-    width, image_height = PHOTO_SIZE
-    focal_px = width / 2 / math.tan(math.radians(hfov_deg) / 2)
-    xmp = dji_xmp(dji_attributes(lat, lon, height, pitch_deg, yaw_deg,
-                                 CalibratedFocalLength=f"{focal_px:.6f}",
-                                 CalibratedOpticalCenterX=f"{width / 2:.3f}",
-                                 CalibratedOpticalCenterY=f"{image_height / 2:.3f}"))
-    write_dji_jpeg(path, xmp, size=PHOTO_SIZE)
+    write_dji_photo(path, position_m, pitch_deg, yaw_deg, hfov_deg, ORIGIN, PHOTO_SIZE)
 
 
 def test_select_prefers_oblique_photos_to_redundant_nadir_ones(tmp_path):

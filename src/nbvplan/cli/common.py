@@ -122,14 +122,16 @@ def warnings_as_lines():
                               highlight=False, soft_wrap=True)
 
 
-def camera_source(path: Path, camera_model: str | None = None, origin: str | None = None,
-                  crs: str | None = None, offset: str | None = None):
+def camera_source(path: Path | list[Path], camera_model: str | None = None,
+                  origin: str | None = None, crs: str | None = None, offset: str | None = None):
     """A :class:`~nbvplan.runs.inputs.CameraSource` from the command line's text options
-    (the mesh frame from ``--origin``, or ``--crs`` and ``--offset``)."""
+    (the mesh frame from ``--origin``, or ``--crs`` and ``--offset``); ``path`` may be the
+    list of a repeated ``--cameras``."""
     from nbvplan.runs.inputs import CameraSource
 
-    return CameraSource(path, parse_camera_model(camera_model),
-                        frame=parse_frame(origin, crs, offset))
+    paths = list(path) if isinstance(path, list | tuple) else [path]
+    return CameraSource(paths[0], parse_camera_model(camera_model),
+                        frame=parse_frame(origin, crs, offset), more_paths=tuple(paths[1:]))
 
 
 FRAME_OPTION_NAMES = {"offset_m": "--offset", "crs": "--crs", "origin": "--origin"}
@@ -236,6 +238,9 @@ CAMERAS_HELP = ("The cameras already placed: our camera file (JSON, see README) 
 
 MeshArgument = Annotated[Path, typer.Argument(help=MESH_HELP)]
 CamerasOption = Annotated[Path, typer.Option("--cameras", help=CAMERAS_HELP)]
+PlacedCamerasOption = Annotated[list[Path], typer.Option(
+    "--cameras", help=CAMERAS_HELP + " Give it more than once to add sources, e.g. the plan "
+    "and a folder of the photos its flight took: all count as placed, in the first's frame.")]
 OutFolderOption = Annotated[Path, typer.Option("--out", help="Output folder (created if "
                                                               "needed).")]
 ExactOption = Annotated[bool, typer.Option(

@@ -18,7 +18,6 @@ from nbvplan.checks import check_integer
 from nbvplan.cli.app import app
 from nbvplan.cli.common import (
     CameraModelOption,
-    CamerasOption,
     Canopy,
     CanopyOption,
     CellOption,
@@ -31,6 +30,7 @@ from nbvplan.cli.common import (
     OffsetOption,
     OriginOption,
     OutFolderOption,
+    PlacedCamerasOption,
     PViewOption,
     ResumeOption,
     Roi,
@@ -87,7 +87,7 @@ class _ProgressListener(PlanListener):
 @handles_input_errors
 def plan(
     mesh: MeshArgument,
-    cameras: CamerasOption,
+    cameras: PlacedCamerasOption,
     out: OutFolderOption,
     camera_model: CameraModelOption = None,
     origin: OriginOption = None,
@@ -163,7 +163,7 @@ def plan(
 @handles_input_errors
 def select(
     mesh: MeshArgument,
-    cameras: CamerasOption,
+    cameras: PlacedCamerasOption,
     candidates: Annotated[Path, typer.Option(
         "--candidates", help="The candidate cameras: a folder of photos already taken, or any "
         "camera source --cameras takes.")],
@@ -222,7 +222,7 @@ def select(
 @handles_input_errors
 def coverage(
     mesh: MeshArgument,
-    cameras: CamerasOption,
+    cameras: PlacedCamerasOption,
     out: Annotated[Path, typer.Option(
         "--out", help="Output file, its kind told from the suffix: .ply (the mesh with "
         "per-vertex camera counts as a scalar and colours), .tif (Cloud Optimized GeoTIFF: per "

@@ -138,8 +138,12 @@ class CameraSource:
     frame: MeshFrame | None = None
     """The mesh frame the command line gives, that geotagged sources are put in; None: the
     mesh's georeference or the source's own."""
+    more_paths: tuple[Path, ...] = ()
+    """Further sources of cameras already placed (e.g. the photos the planned flight took),
+    read into the first source's frame and added to its cameras."""
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "more_paths", tuple(Path(p) for p in self.more_paths))
         frame = as_frame(self.origin, self.frame)
         object.__setattr__(self, "frame", frame)
         object.__setattr__(self, "origin", frame.origin if frame is not None else None)
@@ -149,8 +153,25 @@ def read_camera_source(source: CameraSource, role: str = "initial",
                        frame: MeshFrame | None = None) -> CameraFile:
     """The cameras of ``source`` (readers' warnings are Python warnings) in ``frame``, else
     in the source's own frame setting."""
-    return read_cameras(source.path, intrinsics=source.camera_model, role=role,
-                        frame=frame if frame is not None else source.frame)
+    camera_file = read_cameras(source.path, intrinsics=source.camera_model, role=role,
+                               frame=frame if frame is not None else source.frame)
+    records = list(camera_file.cameras)
+    names = {r.camera.name: str(source.path) for r in records}
+    for path in source.more_paths:
+        # Every source in the first one's frame: photos of the flight just flown land where
+        # the plan put their views.
+        more = read_cameras(path, intrinsics=source.camera_model, role=role,
+                            frame=camera_file.frame or frame or source.frame)
+        for index, record in enumerate(more.cameras):
+            if record.camera.name in names:
+                raise InputError(str(path), f"cameras[{index}].name",
+                                 f"{record.camera.name!r} is a camera of "
+                                 f"{names[record.camera.name]} already")
+            names[record.camera.name] = str(path)
+        records += more.cameras
+    if not source.more_paths:
+        return camera_file
+    return dataclasses.replace(camera_file, cameras=tuple(records))
 
 
 def mesh_frame(mesh: Path, cameras: CameraSource) -> MeshFrame | None:

@@ -146,7 +146,8 @@ def source_fingerprint_options(source: CameraSource) -> dict:
 
 def input_files(mesh: Path, cameras: CameraSource, model: SceneModel) -> list[Path]:
     """The files a run reads, for its fingerprint."""
-    return [mesh, cameras.path, *([model.ground_file] if model.ground_file else [])]
+    return [mesh, cameras.path, *cameras.more_paths,
+            *([model.ground_file] if model.ground_file else [])]
 
 
 def run_plan(mesh: Path, cameras: CameraSource, options: PlanOptions, out: Path,
