@@ -33,16 +33,15 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree as ET
-from xml.etree.ElementTree import ParseError
 
 import numpy as np
 
 from nbvplan.errors import InputError
 from nbvplan.io.atomic import atomic_output, write_text_atomic
 from nbvplan.io.frames import MeshFrame
+from nbvplan.io.xml_files import KML_NS, kml_child, kml_tag, read_xml_root
 from nbvplan.segments import SEEN_THRESHOLDS, GroundGrid, SegmentCoverage
 
-KML_NS = "http://www.opengis.net/kml/2.2"
 LONLAT_DECIMALS = 8
 """Longitudes and latitudes are written to 1e-8 degrees (about a millimetre)."""
 SEGMENT_DENSIFY_DEG = 1e-4
@@ -176,34 +175,34 @@ def unseen_geojson_text(areas: Sequence[UnseenArea], frame: MeshFrame,
 def unseen_kml_text(areas: Sequence[UnseenArea], frame: MeshFrame, name: str = "") -> str:
     """The unseen ground as a KML 2.2 document, polygons clamped to the ground."""
     ET.register_namespace("", KML_NS)
-    kml = ET.Element(_k("kml"))
-    document = ET.SubElement(kml, _k("Document"))
-    _text(document, "name", name or "ground no camera sees")
+    kml = ET.Element(kml_tag("kml"))
+    document = ET.SubElement(kml, kml_tag("Document"))
+    kml_child(document, "name", name or "ground no camera sees")
     total = sum(a.area_m2 for a in areas)
-    _text(document, "description", f"nbvplan: ground that no camera sees, {total:.1f} m2 in "
+    kml_child(document, "description", f"nbvplan: ground that no camera sees, {total:.1f} m2 in "
                                    f"{len(areas)} areas; mesh frame {frame.describe()}")
-    style = ET.SubElement(document, _k("Style"), id="unseen")
-    line = ET.SubElement(style, _k("LineStyle"))
-    _text(line, "color", "ff0000ff")
-    _text(line, "width", "1")
-    poly_style = ET.SubElement(style, _k("PolyStyle"))
-    _text(poly_style, "color", "660000ff")  # aabbggrr: translucent red
+    style = ET.SubElement(document, kml_tag("Style"), id="unseen")
+    line = ET.SubElement(style, kml_tag("LineStyle"))
+    kml_child(line, "color", "ff0000ff")
+    kml_child(line, "width", "1")
+    poly_style = ET.SubElement(style, kml_tag("PolyStyle"))
+    kml_child(poly_style, "color", "660000ff")  # aabbggrr: translucent red
     for index, area in enumerate(areas, start=1):
         polygon = _lonlat_polygon(area.simplified, frame)
-        placemark = ET.SubElement(document, _k("Placemark"))
-        _text(placemark, "name", f"unseen ground {index}")
-        _text(placemark, "styleUrl", "#unseen")
-        data = ET.SubElement(placemark, _k("ExtendedData"))
-        entry = ET.SubElement(data, _k("Data"), name="area_m2")
-        _text(entry, "value", f"{area.area_m2:.3f}")
-        shape = ET.SubElement(placemark, _k("Polygon"))
-        _text(shape, "tessellate", "1")
-        _text(shape, "altitudeMode", "clampToGround")
+        placemark = ET.SubElement(document, kml_tag("Placemark"))
+        kml_child(placemark, "name", f"unseen ground {index}")
+        kml_child(placemark, "styleUrl", "#unseen")
+        data = ET.SubElement(placemark, kml_tag("ExtendedData"))
+        entry = ET.SubElement(data, kml_tag("Data"), name="area_m2")
+        kml_child(entry, "value", f"{area.area_m2:.3f}")
+        shape = ET.SubElement(placemark, kml_tag("Polygon"))
+        kml_child(shape, "tessellate", "1")
+        kml_child(shape, "altitudeMode", "clampToGround")
         for tag, ring in (("outerBoundaryIs", polygon.exterior),
                           *(("innerBoundaryIs", hole) for hole in polygon.interiors)):
-            boundary = ET.SubElement(shape, _k(tag))
-            linear = ET.SubElement(boundary, _k("LinearRing"))
-            _text(linear, "coordinates", " ".join(f"{lon!r},{lat!r}"
+            boundary = ET.SubElement(shape, kml_tag(tag))
+            linear = ET.SubElement(boundary, kml_tag("LinearRing"))
+            kml_child(linear, "coordinates", " ".join(f"{lon!r},{lat!r}"
                                                   for lon, lat in ring.coords))
     ET.indent(kml)
     return ET.tostring(kml, encoding="unicode", xml_declaration=True) + "\n"
@@ -378,18 +377,10 @@ def _geojson_segments(path) -> list[tuple[str, str, object]]:
 
 
 def _kml_segments(path) -> list[tuple[str, str, object]]:
-    import defusedxml
-    import defusedxml.ElementTree
     from shapely.geometry import MultiPolygon, Polygon
 
     source = str(path)
-    try:
-        root = defusedxml.ElementTree.parse(os.fspath(path), forbid_dtd=True).getroot()
-    except OSError as exc:
-        raise InputError(source, "file", f"cannot read ({exc.strerror or exc})") from None
-    except (ParseError, LookupError, defusedxml.DefusedXmlException) as exc:
-        raise InputError(source, "xml", f"not usable KML ({str(exc)[:80] or type(exc).__name__})"
-                         ) from None
+    root = read_xml_root(path, "KML")
     found = []
     placemarks = [e for e in root.iter() if _local(e.tag) == "Placemark"]
     for index, placemark in enumerate(placemarks):
@@ -503,14 +494,6 @@ def _number(value: float) -> float | None:
     return None if math.isnan(value) else round(float(value), 6)
 
 
-def _k(tag: str) -> str:
-    return f"{{{KML_NS}}}{tag}"
-
-
-def _text(parent: ET.Element, tag: str, text: str) -> ET.Element:
-    element = ET.SubElement(parent, _k(tag))
-    element.text = text
-    return element
 
 
 def _one_line(exc: BaseException) -> str:

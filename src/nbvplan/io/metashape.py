@@ -27,10 +27,8 @@ from __future__ import annotations
 
 import os
 from collections import Counter
-from xml.etree.ElementTree import Element, ParseError
+from xml.etree.ElementTree import Element
 
-import defusedxml
-import defusedxml.ElementTree
 import numpy as np
 
 from nbvplan.camera import Intrinsics
@@ -47,6 +45,7 @@ from nbvplan.io.camera_conversion import (
 )
 from nbvplan.io.cameras import CameraFile
 from nbvplan.io.frames import GeoOrigin, MeshFrame, as_frame, geodetic_from_ecef
+from nbvplan.io.xml_files import read_xml_root
 
 LOCAL_REFERENCES = ("LOCAL_CS", "ENGCRS", "LOCAL")
 """Starts of a chunk ``<reference>`` that mean a local, not Earth-centred, world."""
@@ -138,13 +137,7 @@ def read_metashape(path: str | os.PathLike, *, role: str = "initial",
 
 def _first_chunk(path: str | os.PathLike) -> Element:
     source = str(path)
-    try:
-        root = defusedxml.ElementTree.parse(os.fspath(path), forbid_dtd=True).getroot()
-    except OSError as exc:
-        raise InputError(source, "file", f"cannot read ({exc.strerror or exc})") from None
-    except (ParseError, LookupError, defusedxml.DefusedXmlException) as exc:
-        raise InputError(source, "xml", f"not usable XML ({str(exc)[:80] or type(exc).__name__})"
-                         ) from None
+    root = read_xml_root(path)
     chunks = root.findall("chunk") if root.tag == "document" else []
     if not chunks:
         raise InputError(source, "document.chunk",

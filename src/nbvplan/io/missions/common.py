@@ -43,7 +43,6 @@ from nbvplan.flight import FlightConfig, Route
 from nbvplan.io.frames import GeoOrigin, MeshFrame
 from nbvplan.scene import Scene
 
-KML_NS = "http://www.opengis.net/kml/2.2"
 """The KML 2.2 namespace (the map export and DJI's WPML both build on KML)."""
 
 ALTITUDE_MODES = ("relative", "amsl")

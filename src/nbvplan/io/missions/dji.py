@@ -46,11 +46,11 @@ from xml.etree import ElementTree as ET
 from nbvplan.errors import InputError
 from nbvplan.io.missions.common import (
     ALTITUDE_DECIMALS,
-    KML_NS,
     Mission,
     MissionWaypoint,
     signed_heading_deg,
 )
+from nbvplan.io.xml_files import KML_NS
 
 WPML_NS = "http://www.dji.com/wpmz/1.0.2"
 

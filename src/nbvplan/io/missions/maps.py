@@ -20,46 +20,48 @@ from __future__ import annotations
 import json
 from xml.etree import ElementTree as ET
 
-from nbvplan.io.missions.common import KML_NS, Mission, MissionWaypoint
+from nbvplan.io.missions.common import Mission, MissionWaypoint
+from nbvplan.io.xml_files import KML_NS, kml_child, kml_tag
 
 
 def kml_text(mission: Mission) -> str:
     """The mission as a KML document (text)."""
     ET.register_namespace("", KML_NS)
-    kml = ET.Element(_k("kml"))
-    document = ET.SubElement(kml, _k("Document"))
-    _text(document, "name", mission.name)
-    _text(document, "description", f"nbvplan mission; {mission.altitude_reference}")
+    kml = ET.Element(kml_tag("kml"))
+    document = ET.SubElement(kml, kml_tag("Document"))
+    kml_child(document, "name", mission.name)
+    kml_child(document, "description", f"nbvplan mission; {mission.altitude_reference}")
     mode = "relativeToGround" if mission.altitude == "relative" else "absolute"
 
-    waypoints = ET.SubElement(document, _k("Folder"))
-    _text(waypoints, "name", "waypoints")
+    waypoints = ET.SubElement(document, kml_tag("Folder"))
+    kml_child(waypoints, "name", "waypoints")
     for waypoint in mission.waypoints:
-        placemark = ET.SubElement(waypoints, _k("Placemark"))
-        _text(placemark, "name", waypoint.name)
-        data = ET.SubElement(placemark, _k("ExtendedData"))
+        placemark = ET.SubElement(waypoints, kml_tag("Placemark"))
+        kml_child(placemark, "name", waypoint.name)
+        data = ET.SubElement(placemark, kml_tag("ExtendedData"))
         for key, value in _waypoint_properties(waypoint, mission).items():
-            entry = ET.SubElement(data, _k("Data"), name=key)
-            _text(entry, "value", _kml_value(value))
-        point = ET.SubElement(placemark, _k("Point"))
-        _text(point, "altitudeMode", mode)
-        _text(point, "coordinates", _kml_position(waypoint))
+            entry = ET.SubElement(data, kml_tag("Data"), name=key)
+            kml_child(entry, "value", _kml_value(value))
+        point = ET.SubElement(placemark, kml_tag("Point"))
+        kml_child(point, "altitudeMode", mode)
+        kml_child(point, "coordinates", _kml_position(waypoint))
 
-    route = ET.SubElement(document, _k("Placemark"))
-    _text(route, "name", "route")
-    line = ET.SubElement(route, _k("LineString"))
-    _text(line, "altitudeMode", mode)
-    _text(line, "coordinates", " ".join(_kml_position(w) for w in mission.waypoints))
+    route = ET.SubElement(document, kml_tag("Placemark"))
+    kml_child(route, "name", "route")
+    line = ET.SubElement(route, kml_tag("LineString"))
+    kml_child(line, "altitudeMode", mode)
+    kml_child(line, "coordinates", " ".join(_kml_position(w) for w in mission.waypoints))
 
-    footprints = ET.SubElement(document, _k("Folder"))
-    _text(footprints, "name", "footprints")
+    footprints = ET.SubElement(document, kml_tag("Folder"))
+    kml_child(footprints, "name", "footprints")
     for waypoint in mission.views:
-        placemark = ET.SubElement(footprints, _k("Placemark"))
-        _text(placemark, "name", f"{waypoint.name} footprint")
-        polygon = ET.SubElement(placemark, _k("Polygon"))
-        _text(polygon, "altitudeMode", "clampToGround")
-        ring = ET.SubElement(ET.SubElement(polygon, _k("outerBoundaryIs")), _k("LinearRing"))
-        _text(ring, "coordinates", " ".join(f"{lon!r},{lat!r}"
+        placemark = ET.SubElement(footprints, kml_tag("Placemark"))
+        kml_child(placemark, "name", f"{waypoint.name} footprint")
+        polygon = ET.SubElement(placemark, kml_tag("Polygon"))
+        kml_child(polygon, "altitudeMode", "clampToGround")
+        outer = ET.SubElement(polygon, kml_tag("outerBoundaryIs"))
+        ring = ET.SubElement(outer, kml_tag("LinearRing"))
+        kml_child(ring, "coordinates", " ".join(f"{lon!r},{lat!r}"
                                             for lon, lat in waypoint.footprint_lonlat.tolist()))
     return ET.tostring(kml, encoding="unicode", xml_declaration=True) + "\n"
 
@@ -108,11 +110,3 @@ def _kml_value(value: object) -> str:
     return repr(value) if isinstance(value, float) else str(value)
 
 
-def _k(tag: str) -> str:
-    return f"{{{KML_NS}}}{tag}"
-
-
-def _text(parent: ET.Element, tag: str, text: str) -> ET.Element:
-    element = ET.SubElement(parent, _k(tag))
-    element.text = text
-    return element
