@@ -39,3 +39,20 @@ def test_presets_command_lists_every_preset():
     assert result.exit_code == 0, result.output
     for name in PRESETS:
         assert name in result.output
+
+
+def test_plan_with_a_thermal_preset_plans_thermal_photos(inputs, tmp_path):
+    mesh, cams = inputs
+    out = tmp_path / "plan"
+    result = run("plan", mesh, "--cameras", cams, "--camera", "m30t-thermal", "--views", 1,
+                 "--population", 6, "--generations", 1, "--out", out)
+    assert result.exit_code == 0, result.output
+    from nbvplan.io.cameras import read_camera_file
+
+    planned = [r.camera for r in read_camera_file(out / "plan.json").cameras
+               if r.role == "planned"]
+    k = planned[0].intrinsics
+    assert (k.width_px, k.height_px) == (640, 512)
+    assert k.hfov_deg == pytest.approx(PRESETS["m30t-thermal"].horizontal_fov_deg)
+    bad = run("plan", mesh, "--cameras", cams, "--camera", "phantom", "--out", tmp_path / "b")
+    assert bad.exit_code == 2 and "--camera" in bad.output

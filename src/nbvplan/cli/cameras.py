@@ -18,6 +18,7 @@ from nbvplan.cli.common import (
     CameraModelOption,
     CrsOption,
     OffsetOption,
+    PresetOption,
     handles_input_errors,
     out_console,
     parse_camera_model,
@@ -61,6 +62,7 @@ def convert(
     crs: CrsOption = None,
     offset: OffsetOption = None,
     role: RoleOption = Role.initial,
+    camera: PresetOption = None,
     camera_model: CameraModelOption = None,
 ) -> None:
     """Convert cameras from photos or a photogrammetry project into our camera file.
@@ -72,7 +74,7 @@ def convert(
     from nbvplan.io.cameras import write_camera_file
 
     frame = parse_frame(origin, crs, offset)
-    intrinsics = parse_camera_model(camera_model)
+    intrinsics = parse_camera_model(camera_model, camera)
     if out.suffix.lower() not in (".json", ".csv"):
         raise InputError(str(out), "--out", "must end in .json or .csv")
     kind = detect_camera_format(source)

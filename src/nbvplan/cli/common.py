@@ -123,14 +123,15 @@ def warnings_as_lines():
 
 
 def camera_source(path: Path | list[Path], camera_model: str | None = None,
-                  origin: str | None = None, crs: str | None = None, offset: str | None = None):
+                  origin: str | None = None, crs: str | None = None, offset: str | None = None,
+                  camera: str | None = None):
     """A :class:`~nbvplan.runs.inputs.CameraSource` from the command line's text options
     (the mesh frame from ``--origin``, or ``--crs`` and ``--offset``); ``path`` may be the
     list of a repeated ``--cameras``."""
     from nbvplan.runs.inputs import CameraSource
 
     paths = list(path) if isinstance(path, list | tuple) else [path]
-    return CameraSource(paths[0], parse_camera_model(camera_model),
+    return CameraSource(paths[0], parse_camera_model(camera_model, camera),
                         frame=parse_frame(origin, crs, offset), more_paths=tuple(paths[1:]))
 
 
@@ -215,13 +216,18 @@ def summary_table(plan, title: str) -> Table:
     return table
 
 
-def parse_camera_model(text: str | None):
-    """``"W,H,HFOV"`` -> Intrinsics for pose CSVs (which carry no intrinsics); None stays None."""
+def parse_camera_model(text: str | None, camera: str | None = None):
+    """``"W,H,HFOV"`` -> Intrinsics for sources without any (pose CSVs, photos without a focal
+    length), else the ``--camera`` preset's; None when neither is given."""
     from nbvplan.camera import Intrinsics
+    from nbvplan.camera_presets import camera_preset
 
     values = parse_numbers(text, 3, "--camera-model")
     if values is None:
-        return None
+        if camera is None:
+            return None
+        with option_errors():
+            return camera_preset(camera).intrinsics()
     width, height, hfov = values
     if width != int(width) or height != int(height):
         raise InputError("--camera-model", "", "width and height must be whole pixels")
@@ -277,6 +283,10 @@ def scene_model(ground: str, canopy: Canopy) -> SceneModel:
         return SceneModel(ground=ground, canopy=canopy.value)
 
 
+PresetOption = Annotated[str | None, typer.Option(
+    "--camera", help="The drone camera, a preset (nbvplan cameras presets lists them, e.g. "
+    "m30t-thermal): the camera of the planned photos, and of sources without intrinsics "
+    "(unless --camera-model gives them).")]
 ThreadsOption = Annotated[int | None, typer.Option("--threads", help="Threads (default: all "
                                                                       "cores).")]
 CrsOption = Annotated[str | None, typer.Option(

@@ -31,6 +31,7 @@ from nbvplan.cli.common import (
     OriginOption,
     OutFolderOption,
     PlacedCamerasOption,
+    PresetOption,
     PViewOption,
     ResumeOption,
     Roi,
@@ -89,6 +90,7 @@ def plan(
     mesh: MeshArgument,
     cameras: PlacedCamerasOption,
     out: OutFolderOption,
+    camera: PresetOption = None,
     camera_model: CameraModelOption = None,
     origin: OriginOption = None,
     crs: CrsOption = None,
@@ -143,9 +145,9 @@ def plan(
             margin_m=margin, z_range_m=parse_numbers(z_range, 2, "--z-range"),
             pitch_range_deg=parse_numbers(pitch_range, 2, "--pitch-range"), roi=roi.value,
             model=scene_model(ground, canopy), evolution=evolution, exact=exact,
-            n_threads=threads, seed=seed, segments=segments,
+            n_threads=threads, seed=seed, segments=segments, camera=camera,
             ground_cells=GroundOptions(cell_m=cell, p_view=p_view))
-    source = camera_source(cameras, camera_model, origin, crs, offset)
+    source = camera_source(cameras, camera_model, origin, crs, offset, camera)
     with LazyProgress() as progress, warnings_as_lines():
         run = run_plan(mesh, source, options, out, resume,
                        _ProgressListener(progress, generations))
@@ -168,6 +170,7 @@ def select(
         "--candidates", help="The candidate cameras: a folder of photos already taken, or any "
         "camera source --cameras takes.")],
     out: OutFolderOption,
+    camera: PresetOption = None,
     camera_model: CameraModelOption = None,
     origin: OriginOption = None,
     crs: CrsOption = None,
@@ -202,8 +205,8 @@ def select(
                                 model=scene_model(ground, canopy), n_threads=threads,
                                 segments=segments,
                                 ground_cells=GroundOptions(cell_m=cell, p_view=p_view))
-    placed = camera_source(cameras, camera_model, origin, crs, offset)
-    pool = camera_source(candidates, camera_model, origin, crs, offset)
+    placed = camera_source(cameras, camera_model, origin, crs, offset, camera)
+    pool = camera_source(candidates, camera_model, origin, crs, offset, camera)
     with LazyProgress() as progress, warnings_as_lines():
         run = run_select(mesh, placed, pool, options, out, resume,
                          _ProgressListener(progress, None))

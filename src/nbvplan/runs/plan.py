@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from nbvplan.camera_presets import camera_preset
 from nbvplan.checks import check_choice, check_integer, check_number
 from nbvplan.fitness import FITNESS_KINDS
 from nbvplan.io.atomic import ensure_writable_dir
@@ -70,6 +71,9 @@ class PlanOptions:
     """The evolutionary search's settings."""
     exact: bool = False
     """Score every candidate exactly (the reference path)."""
+    camera: str | None = None
+    """The camera that takes the planned photos: a :data:`~nbvplan.camera_presets.PRESETS`
+    name; None: the camera file's intrinsics."""
     n_threads: int | None = None
     """Threads; None = every core. Never changes the plan."""
     seed: int = 0
@@ -105,7 +109,8 @@ class PlanOptions:
                 "pitch_range": self.pitch_range_deg,
                 "population": self.evolution.population,
                 "generations": self.evolution.generations, "roi": self.roi,
-                "exact": self.exact, "seed": self.seed, **self.model.fingerprint_options()}
+                "exact": self.exact, "seed": self.seed, "camera": self.camera,
+                **self.model.fingerprint_options()}
 
 
 class PlanListener:
@@ -176,7 +181,9 @@ def run_plan(mesh: Path, cameras: CameraSource, options: PlanOptions, out: Path,
         listener.view(view)
 
     listener.started(len(done), options.views)
-    plan = plan_views(inputs.scene, [r.camera for r in placed], camera_file.intrinsics,
+    planned_intrinsics = (camera_file.intrinsics if options.camera is None
+                          else camera_preset(options.camera).intrinsics())
+    plan = plan_views(inputs.scene, [r.camera for r in placed], planned_intrinsics,
                       options.views, bounds, rng, options.planner_config(), roi=options.roi,
                       on_view=on_view, on_generation=listener.generation,
                       first_step=first_step, view_names=names, done=done)
