@@ -112,7 +112,7 @@ def test_simulate_writes_results_summary_and_figures(tmp_path):
     (["--model", "truth,dream"], "--model"),
     (["--model", "reconstruction", "--canopy", "foam"], "--canopy"),
     (["--crowns", "palm"], "--crowns"),
-    (["--relief", "50"], "--relief"),
+    (["--relief", "500"], "--relief"),
 ])
 def test_simulate_bad_input(tmp_path, args, needle):
     result = run("simulate", "--views", 1, "--runs", 1, "--population", 4, "--generations", 0,

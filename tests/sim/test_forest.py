@@ -224,6 +224,33 @@ def test_terrain_height_matches_the_ground_mesh(hilly_forest):
     assert (np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])[:, 2] > 0).all()
 
 
+def test_hills_of_30_m_keep_trees_leaves_and_targets_on_the_ground():
+    config = dataclasses.replace(ForestConfig(), terrain_relief_m=30.0, n_targets=40)
+    forest = forest_of(config, 2)
+    heights = forest.terrain.heights_m
+    assert heights.max() - heights.min() > 15.0  # hills, not gentle terrain
+    slope = np.hypot(*np.gradient(heights, *forest.terrain.spacing_m))
+    assert np.degrees(np.arctan(slope.max())) < 45.0  # the wavelength grew with the relief
+    scene, terrain = forest.scene, forest.terrain
+    # No leaf is buried uphill of its trunk, and every trunk's foot is below the ground.
+    foliage = np.unique(scene.faces[scene.face_labels == FaceLabel.FOLIAGE])
+    leaves = scene.vertices_m[foliage]
+    assert np.all(leaves[:, 2] >= terrain.height_m(leaves[:, :2]) + 0.3 - 1e-6)
+    trunks = np.unique(scene.faces[scene.face_labels == FaceLabel.TRUNK])
+    feet = scene.vertices_m[trunks]
+    feet = feet[feet[:, 2] < np.array([t.base_m[2] for t in forest.trees]).max()]
+    lowest = feet[feet[:, 2] <= terrain.height_m(feet[:, :2])]
+    assert len(lowest) >= 8 * len(forest.trees)  # all 8 corners of every trunk's foot
+    # Targets lie on the ground under their crowns; the nadir grid flies 30 m above the ground.
+    assert len(forest.targets) == 40
+    for target in forest.targets:
+        assert target.centre_m[2] == pytest.approx(terrain.height_m(
+            np.array([target.centre_m[:2]]))[0])
+    for camera in initial_nadir_cameras(forest):
+        ground = terrain.height_m(np.array([camera.position_m[:2]]))[0]
+        assert camera.position_m[2] - ground == pytest.approx(DEFAULT_NADIR_ALTITUDE_M)
+
+
 def test_flat_by_default(small_forest):
     assert (small_forest.terrain.heights_m == 0).all()
 

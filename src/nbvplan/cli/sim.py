@@ -58,8 +58,9 @@ Crowns = StrEnum("Crowns", {kind: kind for kind in CROWN_KINDS})
 CrownBase = StrEnum("CrownBase", {kind: kind for kind in CROWN_BASE_KINDS})
 TreesOption = Annotated[float, typer.Option("--trees-per-ha", help="Tree density.")]
 ReliefOption = Annotated[float, typer.Option(
-    "--relief", help="Terrain relief amplitude in metres (2 makes slopes of about 27 "
-    "degrees).")]
+    "--relief", help="Terrain relief amplitude in metres, 0 to 100: 2 makes gentle terrain "
+    "(slopes of about 27 degrees), 30 hills (7 to 22 m of height over the 30 m area, slopes "
+    "up to about 40 degrees; the hills' wavelength grows with the relief).")]
 CrownsOption = Annotated[Crowns, typer.Option(
     "--crowns", help="mixed (the calibrated default), broadleaf (wide crowns of flat leaves) "
     "or conifer (narrow, tall, dense cones).")]

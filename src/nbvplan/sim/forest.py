@@ -70,6 +70,10 @@ detection agree exactly), and a body lies in the grass rather than on it."""
 _TRUNK_BURY_M = 0.3
 """Trunks start this far below the terrain so that no gap shows on a slope."""
 
+_LEAF_GROUND_CLEARANCE_M = 0.3
+"""On a steep slope a crown reaches down to the ground uphill of its trunk: its lowest leaves
+stay at least this far above the ground there."""
+
 _PLACEMENT_ATTEMPTS_PER_ITEM = 400
 """Random tries per tree or target before generation gives up and says which field to relax."""
 
@@ -342,8 +346,8 @@ def generate_forest(config: ForestConfig | None = None,
     parts: list[tuple[np.ndarray, np.ndarray, FaceLabel]] = [(*terrain.vertices_faces(),
                                                               FaceLabel.GROUND)]
     for tree in trees:
-        parts.append((*_trunk_mesh(tree, config.trunk_sides), FaceLabel.TRUNK))
-    parts.append((*_foliage_mesh(config, trees, blobs, leaf_rng), FaceLabel.FOLIAGE))
+        parts.append((*_trunk_mesh(tree, config.trunk_sides, terrain), FaceLabel.TRUNK))
+    parts.append((*_foliage_mesh(config, trees, blobs, leaf_rng, terrain), FaceLabel.FOLIAGE))
     vertices, faces, labels = _concatenate(parts)
     scene = _scene_exact(vertices, faces, labels)
 
@@ -364,7 +368,7 @@ def _make_terrain(config: ForestConfig, rng: np.random.Generator) -> Terrain:
     # Drawn even for flat terrain, so that turning relief on does not reshuffle the rest.
     n_waves = 3
     angles = rng.uniform(0.0, 2.0 * np.pi, n_waves)
-    wavelengths = config.terrain_wavelength_m * rng.uniform(1.0, 2.0, n_waves)
+    wavelengths = config.effective_wavelength_m * rng.uniform(1.0, 2.0, n_waves)
     phases = rng.uniform(0.0, 2.0 * np.pi, n_waves)
     amplitudes = rng.uniform(0.5, 1.0, n_waves)
     heights = np.zeros_like(gx)
@@ -456,13 +460,15 @@ def _inside_crown(points: np.ndarray, tree: Tree, blobs: np.ndarray) -> np.ndarr
     return ((offsets ** 2).sum(axis=2) <= 1.0).any(axis=1)
 
 
-def _trunk_mesh(tree: Tree, sides: int) -> tuple[np.ndarray, np.ndarray]:
-    """A tapered prism from below the ground to the trunk top, with a top cap."""
+def _trunk_mesh(tree: Tree, sides: int, terrain: Terrain) -> tuple[np.ndarray, np.ndarray]:
+    """A tapered prism from below the ground to the trunk top, with a top cap; each bottom
+    corner is buried ``_TRUNK_BURY_M`` below the lower of the trunk's base and the ground
+    under it, so no gap opens on the downhill side of a steep slope."""
     x, y, z = tree.base_m
     angles = 2.0 * np.pi * np.arange(sides) / sides
     ring = np.column_stack([np.cos(angles), np.sin(angles)])
-    bottom = np.column_stack([(x, y) + tree.trunk_radius_m * ring,
-                              np.full(sides, z - _TRUNK_BURY_M)])
+    foot = (x, y) + tree.trunk_radius_m * ring
+    bottom = np.column_stack([foot, np.minimum(z, terrain.height_m(foot)) - _TRUNK_BURY_M])
     top = np.column_stack([(x, y) + 0.6 * tree.trunk_radius_m * ring,
                            np.full(sides, z + tree.trunk_height_m)])
     vertices = np.vstack([bottom, top])
@@ -475,7 +481,7 @@ def _trunk_mesh(tree: Tree, sides: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _foliage_mesh(config: ForestConfig, trees: tuple[Tree, ...], blobs: list[np.ndarray],
-                  rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+                  rng: np.random.Generator, terrain: Terrain) -> tuple[np.ndarray, np.ndarray]:
     """Leaf clusters with their centres uniform (Poisson) inside each crown envelope.
 
     A cluster is a fan of ``m`` triangles around a centre vertex: a rim of ``m`` vertices at the
@@ -509,9 +515,14 @@ def _foliage_mesh(config: ForestConfig, trees: tuple[Tree, ...], blobs: list[np.
         np.cos(angles)[:, :, None] * first[:, None, :]
         + np.sin(angles)[:, :, None] * second[:, None, :]
         + lift[:, :, None] * normals[:, None, :])                           # (n, m, 3)
-    # A cluster near the crown's bottom may hang below it: lift it, so that the crown base is
-    # exactly the lowest leaf and the open space under the crowns stays clean.
+    # A cluster near the crown's bottom may hang below it, or, on a steep slope, into the
+    # ground uphill of its trunk: lift it, so that the crown base is exactly the lowest leaf,
+    # the open space under the crowns stays clean and no leaf is buried.
     lift_up = np.maximum(crown_floor - rim[:, :, 2].min(axis=1), 0.0)
+    if n:
+        points = np.concatenate([cluster_centres[:, None, :], rim], axis=1).reshape(-1, 3)
+        buried = (terrain.height_m(points[:, :2]) + _LEAF_GROUND_CLEARANCE_M - points[:, 2])
+        lift_up = np.maximum(lift_up, buried.reshape(n, m + 1).max(axis=1))
     cluster_centres = cluster_centres + lift_up[:, None] * np.array([0.0, 0.0, 1.0])
     rim[:, :, 2] += lift_up[:, None]
     vertices = np.concatenate([cluster_centres[:, None, :], rim], axis=1).reshape(-1, 3)

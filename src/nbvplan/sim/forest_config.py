@@ -18,6 +18,11 @@ from nbvplan.checks import (
 )
 from nbvplan.errors import InputError
 
+MAX_SLOPE_WAVELENGTHS = 4.0
+"""The relief's shortest wavelength is at least this many times its height, so that high relief
+makes hills rather than spikes: over seeds 0-5 of the default forest, slopes of at most 33-40
+degrees at 10 m of relief and above, where a 25 m wavelength would make 70."""
+
 
 class CrownShape(StrEnum):
     """The envelope inside which a crown's leaves are scattered."""
@@ -47,11 +52,17 @@ class ForestConfig:
     """(width along x, depth along y) of the area of interest in metres; the area is
     ``[0, width] x [0, depth]``. Each side in [2, 1000]."""
     terrain_relief_m: float = 0.0
-    """Largest height of the terrain above or below its mean, in metres (0 = flat); in [0, 10].
-    The relief is a sum of three low-frequency sinusoids with random directions and phases."""
+    """Largest height of the terrain above or below its mean, in metres (0 = flat); in
+    [0, 100]. The relief is a sum of three low-frequency sinusoids with random directions and
+    phases: gentle terrain at 1-2 m, hills at 10-50 m (at 30 m, seeds 0-5 of the default
+    forest put 7-22 m of height between the highest and the lowest ground of its 30 m area,
+    twice that over the planner's pose box with its margin)."""
     terrain_wavelength_m: float = 25.0
     """Shortest wavelength of the relief's sinusoids in metres (the others are up to twice as
-    long); in [5, 1000]. With relief a and wavelength L the steepest slope is about 2 pi a / L."""
+    long); in [5, 1000]. With relief a and wavelength L the steepest slope is about 2 pi a / L;
+    the wavelength used is at least ``MAX_SLOPE_WAVELENGTHS`` times the relief
+    (:attr:`effective_wavelength_m`), so that high relief makes hills (slopes of 40 degrees
+    at most), not spikes."""
     ground_spacing_m: float = 0.5
     """Spacing of the ground grid in metres, in (0, 10]; rounded so that cells tile the area."""
     trees_per_hectare: float = 650.0
@@ -109,7 +120,7 @@ class ForestConfig:
 
     def __post_init__(self) -> None:
         _check_pair(self, "area_size_m", 2, 2.0, 1000.0)
-        _check_number(self, "terrain_relief_m", 0.0, 10.0)
+        _check_number(self, "terrain_relief_m", 0.0, 100.0)
         _check_number(self, "terrain_wavelength_m", 5.0, 1000.0)
         _check_number(self, "ground_spacing_m", 0.0, 10.0, low_open=True)
         _check_number(self, "trees_per_hectare", 0.0, 5000.0)
@@ -140,6 +151,12 @@ class ForestConfig:
             raise InputError("", "ground_spacing_m",
                              f"{self.ground_spacing_m:g} m leaves fewer than 2 cells across the "
                              f"area {self.area_size_m}")
+
+    @property
+    def effective_wavelength_m(self) -> float:
+        """The shortest wavelength the relief uses: ``terrain_wavelength_m``, or
+        ``MAX_SLOPE_WAVELENGTHS`` times the relief where that is longer."""
+        return max(self.terrain_wavelength_m, MAX_SLOPE_WAVELENGTHS * self.terrain_relief_m)
 
     @property
     def n_trees(self) -> int:
