@@ -1,11 +1,20 @@
-"""Wall time and peak memory of a plan: the default (sampled) search against the exact one.
+"""Wall time and plan quality of the default search against the exact one, case by case.
 
-Both paths run on the same forest, one after the other in child processes forked from this one
-(so each reports its own peak resident memory), and the ratio is printed. The exact path is the
-reference (``nbvplan plan --exact``).
+Both paths run on the same forest and seed, one after the other, each in a child process forked
+from this one (so each reports its own peak resident memory and CPU time); the speed-up and the
+exact fitness the default path's views reach, over the exact path's, are printed per case. The
+exact path is the reference (``nbvplan plan --exact``).
 
-Usage: python benchmarks/plan_speed.py [--forest default|benchmark|both] [--views 20]
-       [--fitness visibility,geometry] [--seed 0]
+Cases (20-view plans from the 36 nadir cameras, default pose box unless said):
+
+- ``default``: the default forest (42k faces), terrain-following default band;
+- ``below-canopy``: the default forest, a fixed band z in [5, 20] m, its low half below the
+  canopy top (10.8 m on seed 0), as a user flying among the tree tops would set it;
+- ``hills``: a forest with 30 m of relief (``--relief 30``), terrain-following default band;
+- ``benchmark``: the 200k-face benchmark forest, terrain-following default band.
+
+Usage: python benchmarks/plan_speed.py [--cases default,below-canopy,hills] [--seeds 0,1,2]
+       [--views 20] [--fitness visibility] [--paths default,exact] [--threads 2]
 """
 
 from __future__ import annotations
@@ -13,6 +22,7 @@ from __future__ import annotations
 import argparse
 import multiprocessing as mp
 import resource
+import statistics
 import time
 
 import numpy as np
@@ -27,28 +37,44 @@ from nbvplan.sim import (
     initial_nadir_cameras,
 )
 
+HILLS_RELIEF_M = 30.0
+CASES = {
+    "default": (ForestConfig(), None),
+    "below-canopy": (ForestConfig(), (5.0, 20.0)),
+    "hills": (ForestConfig(terrain_relief_m=HILLS_RELIEF_M), None),
+    "benchmark": (BENCHMARK_CONFIG, None),
+}
+"""Case -> (forest, z range or None for the default band)."""
 
-def one_plan(forest_name: str, fitness: str, exact: bool, views: int, seed: int, queue) -> None:
-    config = BENCHMARK_CONFIG if forest_name == "benchmark" else ForestConfig()
+
+def one_plan(case: str, fitness: str, exact: bool, views: int, seed: int, threads: int,
+             queue) -> None:
+    config, z_range = CASES[case]
     forest = generate_forest(config, np.random.default_rng(seed))
     intrinsics = default_intrinsics()
     initial = initial_nadir_cameras(forest, intrinsics)
-    bounds = default_bounds(forest.scene, area_m=forest.area_m)
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    cpu_start = usage.ru_utime + usage.ru_stime
     start = time.perf_counter()
+    bounds = default_bounds(forest.scene, z_range_m=z_range)
+    first = []
     plan = plan_views(forest.scene, initial, intrinsics, views, bounds,
                       np.random.default_rng(seed + 1),
-                      PlannerConfig(fitness=fitness, exact=exact))
+                      PlannerConfig(fitness=fitness, exact=exact, n_threads=threads),
+                      on_view=lambda view: first or first.append(time.perf_counter() - start))
     wall = time.perf_counter() - start
-    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    newly = sum(v.n_newly_seen for v in plan.views)
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    cpu = usage.ru_utime + usage.ru_stime - cpu_start
+    peak_mb = usage.ru_maxrss / 1024
     reached = (sum(v.fitness for v in plan.views) if fitness == "visibility"
                else plan.views[-1].fitness - placed_log_det(forest.scene, initial))
-    queue.put((wall, peak_mb, reached, newly, forest.scene.n_faces, plan.search))
+    queue.put((wall, first[0], cpu, peak_mb, reached, forest.scene.n_faces, plan.search))
 
 
 def measure(*args):
-    queue = mp.get_context("fork").Queue()
-    process = mp.get_context("fork").Process(target=one_plan, args=(*args, queue))
+    context = mp.get_context("fork")
+    queue = context.Queue()
+    process = context.Process(target=one_plan, args=(*args, queue))
     process.start()
     result = queue.get()
     process.join()
@@ -57,29 +83,49 @@ def measure(*args):
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--forest", choices=["default", "benchmark", "both"], default="both")
+    parser.add_argument("--cases", default="default,below-canopy,hills")
+    parser.add_argument("--seeds", default="0,1,2")
     parser.add_argument("--views", type=int, default=20)
-    parser.add_argument("--fitness", default="visibility,geometry")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--fitness", default="visibility")
+    parser.add_argument("--paths", default="default,exact")
+    parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
-    forests = ["default", "benchmark"] if args.forest == "both" else [args.forest]
-    print(f"{args.views}-view plans; wall time includes building the sky table; 'J' is the "
-          "exact fitness the views reached (J_v: sum of the views' gains; J_d: gain over the "
-          "initial cameras)")
-    print(f"{'forest':>9} {'fitness':>10} {'path':>9} {'faces':>7} {'wall s':>8} "
-          f"{'peak MB':>8} {'J':>12} {'new verts':>9}")
-    for forest in forests:
+    paths = args.paths.split(",")
+    seeds = [int(s) for s in args.seeds.split(",")]
+    print(f"{args.views}-view plans, {args.threads} threads; wall from the pose box to the last "
+          "view (the depth table's rays included); 'J' is the exact fitness the views reached "
+          "(J_v: sum of the views' gains; J_d: gain over the initial cameras)", flush=True)
+    print(f"{'case':>12} {'fitness':>10} {'seed':>4} {'path':>6} {'faces':>7} {'wall s':>7} "
+          f"{'first s':>7} {'cpu s':>7} {'peak MB':>7} {'J':>10}", flush=True)
+    summary = []
+    for case in args.cases.split(","):
         for fitness in args.fitness.split(","):
-            rows = {}
-            for exact in (False, True):
-                wall, peak, reached, newly, faces, search = measure(forest, fitness, exact,
-                                                                    args.views, args.seed)
-                rows[exact] = (wall, reached)
-                print(f"{forest:>9} {fitness:>10} {search:>9} {faces:>7} {wall:>8.1f} "
-                      f"{peak:>8.0f} {reached:>12.1f} {newly:>9}", flush=True)
-            print(f"{'':>9} {'':>10} speed-up of the default path: "
-                  f"{rows[True][0] / rows[False][0]:.1f}x; its J / the exact path's J: "
-                  f"{rows[False][1] / rows[True][1]:.3f}", flush=True)
+            rows: dict[str, list] = {path: [] for path in paths}
+            for seed in seeds:
+                for path in paths:
+                    wall, first, cpu, peak, reached, faces, search = measure(
+                        case, fitness, path == "exact", args.views, seed, args.threads)
+                    rows[path].append((wall, first, reached))
+                    print(f"{case:>12} {fitness:>10} {seed:>4} {search:>6} {faces:>7} "
+                          f"{wall:>7.1f} {first:>7.2f} {cpu:>7.1f} {peak:>7.0f} "
+                          f"{reached:>10.1f}", flush=True)
+            line = [case, fitness, statistics.median(r[0] for r in rows[paths[0]])]
+            if len(paths) == 2:
+                exact_wall = statistics.median(r[0] for r in rows[paths[1]])
+                ratios = [a[2] / b[2] for a, b in zip(rows[paths[0]], rows[paths[1]],
+                                                      strict=True)]
+                line += [exact_wall, exact_wall / line[2], float(np.mean(ratios))]
+            summary.append(line)
+    print("\nmedian wall over the seeds; J ratio: mean over the seeds of the default path's J "
+          "over the exact path's")
+    print(f"{'case':>12} {'fitness':>10} {'default s':>9} {'exact s':>8} {'speed-up':>8} "
+          f"{'J ratio':>7}")
+    for line in summary:
+        if len(line) == 3:
+            print(f"{line[0]:>12} {line[1]:>10} {line[2]:>9.1f}")
+        else:
+            print(f"{line[0]:>12} {line[1]:>10} {line[2]:>9.1f} {line[3]:>8.1f} "
+                  f"{line[4]:>7.1f}x {line[5]:>7.3f}")
 
 
 if __name__ == "__main__":

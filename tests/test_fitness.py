@@ -107,42 +107,56 @@ def test_bad_parameters():
 
 
 @pytest.mark.parametrize("kind", ["visibility", "geometry"])
-def test_sky_kernel_equals_the_numpy_estimate(toy_scene, kind):
+def test_table_kernel_equals_the_numpy_estimate(toy_scene, kind):
+    from nbvplan.scene import Scene
     from nbvplan.visibility import VertexVisibility
 
     rng = np.random.default_rng(5)
-    vis = VertexVisibility(toy_scene)
-    sky = vis.sky_table(grid=16)
+    scene = Scene.from_arrays(toy_scene.vertices_m, toy_scene.faces)  # a table of its own
+    vis = VertexVisibility(scene)
+    table = vis.depth_table(grid=16)
     k = Intrinsics.from_hfov(160, 120, 70.0)
     state = CoverageState(vis.points_w)
     for _ in range(3):
         cam = Camera(rng.uniform([0, 0, 10], [20, 20, 25]), -90, 0, k)
         state.add_view(cam, vis.visible(cam))
-    for _ in range(8):
-        cam = Camera(rng.uniform([0, 0, 10], [20, 20, 25]), rng.uniform(-90, -30),
-                     rng.uniform(0, 360), k)
-        visible, weights = vis.estimated_visible(cam, sky)
-        expected = state.fitness(kind, cam, visible, weights)
-        assert state.sky_fitness(kind, cam, vis, sky) == pytest.approx(expected, rel=1e-9)
+    # Cameras above the trees and among them (the boxes reach 4 m): the table answers both.
+    for z_range in ([10, 25], [1, 5]):
+        for _ in range(6):
+            cam = Camera(rng.uniform([0, 0, z_range[0]], [20, 20, z_range[1]]),
+                         rng.uniform(-90, -20), rng.uniform(0, 360), k)
+            kernel = state.table_fitness(kind, cam, vis, table)
+            visible, weights = vis.estimated_visible(cam, table)
+            expected = state.fitness(kind, cam, visible, weights)
+            assert kernel == pytest.approx(expected, rel=1e-9, abs=1e-9)
 
 
 @pytest.mark.parametrize("kind", ["visibility", "geometry"])
-def test_batch_sky_kernel_equals_one_camera_at_a_time(toy_scene, kind):
+def test_batch_table_kernel_equals_one_camera_at_a_time_and_threads_agree(toy_scene, kind):
     from nbvplan.camera import rotation_cam_from_world
+    from nbvplan.scene import Scene
     from nbvplan.visibility import VertexVisibility
 
     rng = np.random.default_rng(6)
-    vis = VertexVisibility(toy_scene, np.arange(0, toy_scene.n_vertices, 3))
-    sky = vis.sky_table(grid=12)
     k = Intrinsics.from_hfov(160, 120, 70.0)
-    state = CoverageState(vis.points_w)
-    for _ in range(2):
-        cam = Camera(rng.uniform([0, 0, 10], [20, 20, 25]), -90, 0, k)
-        state.add_view(cam, vis.visible(cam))
-    genes = np.column_stack([rng.uniform([-5, -5, 8], [25, 25, 25], size=(12, 3)),
+    genes = np.column_stack([rng.uniform([-5, -5, 2], [25, 25, 25], size=(12, 3)),
                              rng.uniform(-90, -20, 12), rng.uniform(-180, 180, 12)])
     rotations = rotation_cam_from_world(np.radians(genes[:, 3]), np.radians(genes[:, 4]))
-    batch = state.sky_fitness_poses(kind, genes[:, :3], rotations, k, vis, sky)
-    one_by_one = [state.sky_fitness(kind, Camera(g[:3], g[3], g[4], k), vis, sky) for g in genes]
-    np.testing.assert_allclose(batch, one_by_one, rtol=1e-12)
-    assert len(set(np.round(batch, 6))) > 6  # the poses differ, and so do their scores
+    placed = [Camera(rng.uniform([0, 0, 10], [20, 20, 25]), -90, 0, k) for _ in range(2)]
+    results = []
+    for threads in (1, 2):
+        # A fresh table each time: the rays are cast while scoring, in whatever order the
+        # threads ask for them, and the scores must not depend on it.
+        scene = Scene.from_arrays(toy_scene.vertices_m, toy_scene.faces)
+        vis = VertexVisibility(scene, np.arange(0, scene.n_vertices, 3))
+        table = vis.depth_table(grid=12)
+        state = CoverageState(vis.points_w)
+        for cam in placed:
+            state.add_view(cam, vis.visible(cam))
+        results.append(state.table_fitness_poses(kind, genes[:, :3], rotations, k, vis, table,
+                                                 n_threads=threads))
+    np.testing.assert_array_equal(results[0], results[1])
+    one_by_one = [state.table_fitness(kind, Camera(g[:3], g[3], g[4], k), vis, table)
+                  for g in genes]
+    np.testing.assert_allclose(results[1], one_by_one, rtol=1e-12)
+    assert len(set(np.round(results[1], 6))) > 6  # the poses differ, and so do their scores

@@ -50,7 +50,10 @@ def test_planned_views_are_in_bounds_and_consistent(toy_scene, intrinsics, nadir
     for view in plan.views:
         c = view.camera
         assert bounds.x_m[0] <= c.position_m[0] <= bounds.x_m[1]
-        assert bounds.z_m[0] <= c.position_m[2] <= bounds.z_m[1]
+        # The default band follows the surface: from its floor (5 m above the highest surface
+        # within 5 m) up to 20 m higher.
+        floor = bounds.altitude.floor.at(np.array([c.position_m[:2]]))[0]
+        assert floor - 1e-9 <= c.position_m[2] <= floor + bounds.z_m[1] + 1e-9
         assert -80 <= c.pitch_deg <= -30 and 0 <= c.yaw_deg < 360
         assert view.n_seen == len(vis.visible(c))
         before = vis.view_counts(placed)
@@ -114,13 +117,15 @@ def test_plans_at_utm_offsets_match_plans_near_the_origin(intrinsics):
         assert va.n_seen == vb.n_seen
 
 
+@pytest.mark.parametrize("z_range", [None, (3.0, 12.0)], ids=["terrain", "among-trees"])
 @pytest.mark.parametrize("fitness", ["visibility", "geometry"])
-def test_sky_table_search_reports_exact_fitness(toy_scene, intrinsics, nadir_grid, fitness):
-    bounds = default_bounds(toy_scene)
+def test_table_search_reports_exact_fitness_for_any_pose_box(toy_scene, intrinsics, nadir_grid,
+                                                             fitness, z_range):
+    bounds = default_bounds(toy_scene, z_range_m=z_range)  # the trees reach 4 m
     config = PlannerConfig(fitness=fitness, evolution=FAST)
     plan = plan_views(toy_scene, nadir_grid, intrinsics, 2, bounds, np.random.default_rng(0),
                       config)
-    assert plan.search == "sky-table"
+    assert plan.search == "table"
     # Each view's fitness is its exact fitness given the views before it.
     exact_state = _GreedyState(toy_scene, nadir_grid, dataclasses.replace(config, exact=True),
                                "all")
@@ -128,13 +133,6 @@ def test_sky_table_search_reports_exact_fitness(toy_scene, intrinsics, nadir_gri
         seen = exact_state.visibility.visible(view.camera)
         assert view.fitness == pytest.approx(exact_state.fitness(view.camera, seen), rel=1e-9)
         exact_state.place(view.step, view.camera, seen, view.fitness)
-
-
-def test_pose_box_reaching_into_the_mesh_falls_back_to_exact(toy_scene, intrinsics, nadir_grid):
-    bounds = default_bounds(toy_scene, z_range_m=(3.0, 12.0))  # trees reach 4 m
-    plan = plan_views(toy_scene, nadir_grid, intrinsics, 1, bounds, np.random.default_rng(0),
-                      PlannerConfig(evolution=FAST))
-    assert plan.search == "exact"
 
 
 def test_stratified_sample_is_even_over_space_and_deterministic():
@@ -152,25 +150,25 @@ def test_stratified_sample_is_even_over_space_and_deterministic():
     np.testing.assert_array_equal(stratified_sample(vis, 10**6), np.arange(vis.n_points))
 
 
-@pytest.mark.parametrize("z_range", [None, (3.0, 12.0)], ids=["sky-table", "rays"])
+@pytest.mark.parametrize("z_range", [None, (3.0, 12.0)], ids=["terrain", "among-trees"])
 @pytest.mark.parametrize("fitness", ["visibility", "geometry"])
 def test_sampled_search_estimates_the_exact_fitness(toy_scene, intrinsics, nadir_grid, fitness,
                                                     z_range):
-    from nbvplan.planner import _SampledScorer
+    from nbvplan.planner import _SampledScorer, cameras_of
 
     config = PlannerConfig(fitness=fitness, search_vertices=200)
     bounds = default_bounds(toy_scene, z_range_m=z_range)
     state = _GreedyState(toy_scene, nadir_grid, config, "all")
-    scorer = _SampledScorer(state, use_sky=z_range is None)
-    assert scorer.search == ("sky-table" if z_range is None else "rays")
+    scorer = _SampledScorer(state)
+    assert scorer.search == "table"
     assert len(scorer.sample) == 200 and scorer.scale == pytest.approx(state.visibility.n_points
                                                                        / 200)
     rng = np.random.default_rng(8)
     genes = np.column_stack([rng.uniform([0, 0, bounds.z_m[0]], [20, 20, bounds.z_m[1]],
                                          size=(30, 3)),
                              rng.uniform(-90, -30, 30), rng.uniform(0, 360, 30)])
-    cameras = [Camera(g[:3], g[3], g[4], intrinsics) for g in genes]
-    estimated = scorer.scores(genes, intrinsics)
+    cameras = cameras_of(genes, intrinsics, bounds)
+    estimated = scorer.scores(genes, bounds, intrinsics)
     exact = state.score_poses(cameras)
     baseline = state.coverage.baseline(fitness)
     gains_estimated, gains_exact = estimated - baseline, exact - baseline
@@ -179,7 +177,7 @@ def test_sampled_search_estimates_the_exact_fitness(toy_scene, intrinsics, nadir
     assert gains_estimated.sum() / gains_exact.sum() == pytest.approx(1.0, abs=0.1)
 
 
-@pytest.mark.parametrize("z_range", [None, (3.0, 12.0)], ids=["sky-table", "rays"])
+@pytest.mark.parametrize("z_range", [None, (3.0, 12.0)], ids=["terrain", "among-trees"])
 def test_sampled_plan_reports_exact_fitness_and_stays_close_to_the_exact_plan(
         toy_scene, intrinsics, nadir_grid, z_range):
     bounds = default_bounds(toy_scene, z_range_m=z_range)
@@ -189,7 +187,7 @@ def test_sampled_plan_reports_exact_fitness_and_stays_close_to_the_exact_plan(
                          config)
     exact = plan_views(toy_scene, nadir_grid, intrinsics, 3, bounds, np.random.default_rng(2),
                        dataclasses.replace(config, exact=True))
-    assert sampled.search == ("sky-table" if z_range is None else "rays")
+    assert sampled.search == "table"
     assert sampled.n_search_vertices == 150 and exact.n_search_vertices == exact.n_roi_vertices
     assert exact.search == "exact"
     check = _GreedyState(toy_scene, nadir_grid, dataclasses.replace(config, exact=True), "all")

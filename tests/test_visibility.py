@@ -5,7 +5,14 @@ from reference import brute_force_visible
 
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.scene import Scene
-from nbvplan.visibility import SkyTable, VertexVisibility
+from nbvplan.visibility import (
+    CLEAR,
+    DEPTH_OF_CODE,
+    DepthTable,
+    VertexVisibility,
+    depth_codes,
+    octahedral_bins,
+)
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -108,58 +115,87 @@ def test_cell_culled_frustum_equals_the_camera_in_image_test(toy_scene, intrinsi
     assert min(sizes) == 0 and max(sizes) > 100  # both empty and busy views were exercised
 
 
-def test_sky_table_rows_are_rays_to_the_bin_centres(toy_scene):
-    vis = VertexVisibility(toy_scene)
-    sky = vis.sky_table(grid=8)
+def _own_scene(scene):
+    """A copy of a scene, so a test's depth table starts empty."""
+    return Scene.from_arrays(scene.vertices_m, scene.faces)
+
+
+def test_depth_codes_round_distances_down_by_at_most_a_step():
+    distances = np.concatenate([[0.0, 0.01, 0.049, 0.05, 1.0, 30.0, 4999.0, 1e6, np.inf],
+                                np.random.default_rng(0).uniform(0.05, 5000, 1000)])
+    codes = depth_codes(distances)
+    decoded = DEPTH_OF_CODE[codes]
+    assert np.all(decoded <= distances)
+    finite = (distances >= 0.05) & (distances < 4999.0)
+    assert np.all(decoded[finite] > distances[finite] / 1.05)
+    assert codes[-1001] == CLEAR and np.all(codes >= 2) and codes[0] == 2
+
+
+def test_depth_table_holds_the_first_hit_along_each_bin(toy_scene):
+    scene = _own_scene(toy_scene)
+    vis = VertexVisibility(scene)
+    table = vis.depth_table(grid=8)
     rng = np.random.default_rng(3)
-    ids = rng.choice(toy_scene.n_vertices, 60, replace=False)
-    directions = SkyTable.bin_directions(8)
-    assert np.all(directions[..., 2] >= 0)
+    directions = DepthTable.bin_directions(8).reshape(-1, 3)
+    assert np.any(directions[:, 2] < 0) and np.any(directions[:, 2] > 0)  # the whole sphere
     np.testing.assert_allclose(np.linalg.norm(directions, axis=-1), 1.0)
-    for vertex in ids:
-        i, j = rng.integers(0, 8, size=2)
-        # A camera far along the bin's direction, above everything: its segment to the vertex
-        # is blocked exactly when the table says the sky ray is.
-        far = toy_scene.vertices_m[vertex] + 200.0 * directions[i, j]
-        blocked = toy_scene.segments_occluded(far, toy_scene.vertices_m[vertex][None])[0]
-        assert sky.clear[sky.rows([vertex])[0], i, j] == (not blocked)
-        # At a bin centre the bilinear lookup returns the bin itself.
-        value = sky.clear_fraction(np.array([vertex]), directions[i, j][None])
-        assert value[0] == pytest.approx(float(sky.clear[sky.rows([vertex])[0], i, j]))
+    # Each bin centre maps back to its own bin.
+    np.testing.assert_array_equal(octahedral_bins(directions, 8), np.arange(64))
+    ids = rng.choice(scene.n_vertices, 60, replace=False)
+    # Not along the boxes' faces: a ray grazing a face hits it or not on round-off.
+    bins = rng.choice(np.flatnonzero(np.abs(directions[:, 2]) > 0.2), size=60)
+    rows = table.rows(ids)
+    table.fill(rows, bins)
+    for vertex, row, k in zip(ids, rows, bins, strict=True):
+        point = scene.vertices_m[vertex]
+        depth = table.depth_m([row], [k])[0]
+        # A camera along the bin's direction, nearer than the depth, sees the vertex; one past
+        # the next code's distance does not.
+        near = point + 0.95 * min(depth, 200.0) * directions[k]
+        assert not scene.segments_occluded(near, point[None])[0]
+        if np.isfinite(depth):
+            far = point + 1.06 * depth * directions[k]
+            assert scene.segments_occluded(far, point[None])[0]
 
 
-def test_sky_estimate_agrees_with_exact_visibility(toy_scene, intrinsics):
+def test_depth_estimate_agrees_with_exact_visibility_above_and_among_the_trees(toy_scene,
+                                                                             intrinsics):
     rng = np.random.default_rng(4)
-    vis = VertexVisibility(toy_scene)
-    sky = vis.sky_table()
-    agreement = []
-    for _ in range(10):
-        cam = Camera(rng.uniform([0, 0, 10], [20, 20, 25]), rng.uniform(-90, -30),
-                     rng.uniform(0, 360), intrinsics)
-        exact = np.zeros(vis.n_points)
-        exact[vis.visible(cam)] = 1.0
-        estimate = np.zeros(vis.n_points)
-        ids, weights = vis.estimated_visible(cam, sky)
-        estimate[ids] = weights
-        assert np.all((weights > 0) & (weights <= 1))
-        in_view = vis.in_frustum(cam)
-        agreement.append(1 - np.abs(exact - estimate)[in_view].mean())
-    assert np.median(agreement) > 0.95
-    # Built once per scene: a second visibility object on the same scene reuses it.
-    assert VertexVisibility(toy_scene).sky_table() is sky
+    vis = VertexVisibility(_own_scene(toy_scene))
+    table = vis.depth_table()
+    for z_range in ([10, 25], [1, 5]):  # the box trees reach 4 m
+        agreement = []
+        for _ in range(10):
+            cam = Camera(rng.uniform([0, 0, z_range[0]], [20, 20, z_range[1]]),
+                         rng.uniform(-90, -20), rng.uniform(0, 360), intrinsics)
+            exact = np.zeros(vis.n_points)
+            exact[vis.visible(cam)] = 1.0
+            estimate = np.zeros(vis.n_points)
+            ids, weights = vis.estimated_visible(cam, table)
+            estimate[ids] = weights
+            assert np.all(weights == 1.0)
+            in_view = vis.in_frustum(cam)
+            if len(in_view):
+                agreement.append(1 - np.abs(exact - estimate)[in_view].mean())
+        assert np.median(agreement) > 0.95
+    # Kept on the scene: a second visibility object on the same scene reuses it.
+    assert VertexVisibility(vis.scene).depth_table() is table
 
 
-def test_sky_table_is_cast_only_for_requested_vertices(toy_scene):
-    from nbvplan.scene import Scene
-
-    scene = Scene.from_arrays(toy_scene.vertices_m, toy_scene.faces)
-    table = VertexVisibility(scene, np.arange(10)).sky_table(grid=4)
-    assert table.n_rows == 10 and table.clear.shape == (10, 4, 4)
+def test_depth_table_casts_only_the_rays_lookups_need(toy_scene, intrinsics):
+    scene = _own_scene(toy_scene)
+    table = VertexVisibility(scene, np.arange(10)).depth_table(grid=4)
+    assert table.n_rows == 10 and table.codes.shape == (16, 10) and table.n_cast == 0
     first_rows = table.rows(np.arange(10)).copy()
-    VertexVisibility(scene, np.arange(5, 20)).sky_table(grid=4)
+    VertexVisibility(scene, np.arange(5, 20)).depth_table(grid=4)
     assert table.n_rows == 20
-    # Rows already cast keep their place; only the new vertices were added.
+    # Rows already made keep their place; only the new vertices were added.
     np.testing.assert_array_equal(table.rows(np.arange(10)), first_rows)
     assert sorted(table.rows(np.arange(20))) == list(range(20))
-    with pytest.raises(ValueError, match="before it was cast"):
+    with pytest.raises(ValueError, match="before it had a row"):
         table.rows([25])
+    vis = VertexVisibility(scene)
+    big = vis.depth_table(grid=32)
+    vis.estimated_visible(Camera((10, 10, 15), -90, 0, intrinsics), big)
+    # One camera needs one bin of each vertex in its view, of the 1024 a row holds.
+    assert 0 < big.n_cast <= len(vis.in_frustum(Camera((10, 10, 15), -90, 0, intrinsics)))

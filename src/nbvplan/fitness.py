@@ -130,6 +130,7 @@ class CoverageState:
         self.log_det = np.zeros(n, dtype=np.float64) + 3.0 * math.log(self.prior.eps)
         """(N,) float64: log det(I_i + eps Id), kept current."""
         self.total_log_det = float(self.log_det.sum())
+        self._workspace: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def add_view(self, camera: Camera, visible: np.ndarray) -> None:
         """Place ``camera``, which sees the vertices ``visible`` ((V,) int indices)."""
@@ -146,7 +147,7 @@ class CoverageState:
         """J_v of a candidate that sees ``visible``.
 
         ``weights`` ((V,) in [0, 1]) are visibility probabilities where visibility is only
-        estimated (the sky table); None means every listed vertex is seen.
+        estimated (the depth table); None means every listed vertex is seen.
         """
         if weights is None:
             return float(self.alpha[visible].sum())
@@ -167,33 +168,35 @@ class CoverageState:
             return self.total_log_det + float(gained.sum())
         return self.total_log_det + float(gained @ weights)
 
-    def sky_fitness(self, kind: str, camera: Camera, visibility, sky,
-                    state_index: np.ndarray | None = None) -> float:
-        """J_v or J_d of a candidate with visibility estimated from the sky table.
+    def table_fitness(self, kind: str, camera: Camera, visibility, table,
+                      state_index: np.ndarray | None = None) -> float:
+        """J_v or J_d of a candidate with visibility estimated from the depth table.
 
         Parameters
         ----------
         visibility : the :class:`~nbvplan.visibility.VertexVisibility` of the vertices to sum
             over: this state's vertices in the same order, or a subset of them
-        sky : the scene's :class:`~nbvplan.visibility.SkyTable`, cast for those vertices
+        table : the scene's :class:`~nbvplan.visibility.DepthTable`, with rows for those
+            vertices (the rays a lookup needs are cast on the way)
         state_index : (K,) int64, for a subset: the index into this state of each of
             ``visibility``'s vertices in its cell order; None when ``visibility`` covers this
             state's vertices one to one
 
-        One compiled pass (:func:`nbvplan.kernels.sky_fitness_batch`) does the frustum test,
+        One compiled pass (:func:`nbvplan.kernels.table_fitness_batch`) does the frustum test,
         the bilinear lookup and the weighted sum; it equals :meth:`fitness` with the weights of
         :meth:`VertexVisibility.estimated_visible`.
         """
-        return float(self.sky_fitness_poses(kind, camera.center_w[None],
-                                            camera.rotation_cam_from_world[None],
-                                            camera.intrinsics, visibility, sky,
-                                            state_index)[0])
+        return float(self.table_fitness_poses(kind, camera.center_w[None],
+                                              camera.rotation_cam_from_world[None],
+                                              camera.intrinsics, visibility, table,
+                                              state_index)[0])
 
-    def sky_fitness_poses(self, kind: str, centres_w: np.ndarray,
-                          rotations_cam_from_world: np.ndarray, intrinsics: Intrinsics,
-                          visibility, sky, state_index: np.ndarray | None = None
-                          ) -> np.ndarray:
-        """:meth:`sky_fitness` of many poses in one compiled call (no Camera objects).
+    def table_fitness_poses(self, kind: str, centres_w: np.ndarray,
+                            rotations_cam_from_world: np.ndarray, intrinsics: Intrinsics,
+                            visibility, table, state_index: np.ndarray | None = None,
+                            n_threads: int = 1, table_rows: np.ndarray | None = None
+                            ) -> np.ndarray:
+        """:meth:`table_fitness` of many poses in compiled calls (no Camera objects).
 
         Parameters
         ----------
@@ -201,32 +204,90 @@ class CoverageState:
         rotations_cam_from_world : (P, 3, 3) float64, as :func:`nbvplan.camera.
             rotation_cam_from_world` gives them
         intrinsics : shared by the poses
-        visibility, sky, state_index : as for :meth:`sky_fitness`
+        visibility, table, state_index : as for :meth:`table_fitness`
+        n_threads : threads over the poses (the kernel releases the GIL)
+        table_rows : (K,) int64, optional: ``table.rows(visibility.sorted_vertex_ids)``,
+            for a caller that scores many batches
+
+        One round: every pose is scored from the bins already cast; the rays of the bins some
+        pose needed but the table lacked are cast; the vertices that waited for them are
+        added. The sum does not depend on the threads.
 
         Returns
         -------
-        (P,) float64, equal to :meth:`sky_fitness` of each pose.
+        (P,) float64, equal to :meth:`table_fitness` of each pose.
         """
-        from nbvplan.kernels import GEOMETRY, VISIBILITY, sky_fitness_batch
-        from nbvplan.visibility import MIN_DEPTH_M, frustum_normals
+        from nbvplan.kernels import (
+            GEOMETRY,
+            VISIBILITY,
+            table_fitness_batch,
+            table_fitness_pending,
+        )
+        from nbvplan.visibility import (
+            DEPTH_OF_CODE,
+            MIN_DEPTH_M,
+            NOT_CAST,
+            REQUESTED,
+            frustum_normals,
+            run_threads,
+        )
 
         if kind not in FITNESS_KINDS:
             raise InputError("", "fitness", f"must be one of {', '.join(FITNESS_KINDS)}, "
                              f"got {kind!r}")
         if state_index is None:
             state_index = visibility.sorted_subset_index
+        if table_rows is None:
+            table_rows = table.rows(visibility.sorted_vertex_ids)
         centres = np.ascontiguousarray(centres_w, dtype=np.float64)
         rotations = np.ascontiguousarray(rotations_cam_from_world, dtype=np.float64)
+        normals = np.ascontiguousarray(frustum_normals(rotations, intrinsics))
         cells = visibility.cells
+        code = VISIBILITY if kind == "visibility" else GEOMETRY
         out = np.zeros(len(centres))
-        sky_fitness_batch(visibility.sorted_points_w, state_index,
-                          sky.rows(visibility.sorted_vertex_ids), cells.start, cells.stop,
-                          cells.centres, cells.radii, centres,
-                          np.ascontiguousarray(frustum_normals(rotations, intrinsics)),
-                          rotations, MIN_DEPTH_M, sky.packed.reshape(-1), sky.row_bytes, sky.grid,
-                          VISIBILITY if kind == "visibility" else GEOMETRY, self.alpha,
-                          self.information, self.log_det, intrinsics.focal_px, self.prior.eps,
-                          out)
+
+        n_rows = len(table_rows)
+        arguments = (self.alpha, self.information, self.log_det, intrinsics.focal_px,
+                     self.prior.eps)
+
+        def score(item):
+            index, part = item
+            values = np.zeros(part.stop - part.start)
+            # Room for every lookup: no request can be dropped, so every round sees the same
+            # bins whatever the threads. Kept from call to call (one pair per chunk): fresh
+            # pages cost a fault each.
+            capacity = len(values) * n_rows
+            requests, pending = self._workspace.get(index, (None, None))
+            if requests is None or len(requests) < capacity:
+                requests = np.empty((capacity, 2), dtype=np.int64)
+                pending = np.empty((capacity, 2), dtype=np.int64)
+                self._workspace[index] = (requests, pending)
+            counts = np.zeros(2, dtype=np.int64)
+            table_fitness_batch(visibility.sorted_points_w, state_index, table_rows,
+                                cells.start, cells.stop, cells.centres, cells.radii,
+                                centres[part], normals[part], rotations[part], MIN_DEPTH_M,
+                                table.codes, DEPTH_OF_CODE, table.grid, code, *arguments,
+                                values, requests, counts[0:1], pending, counts[1:2])
+            return values, requests[:counts[0]], pending, counts[1:2]
+
+        def finish(item) -> None:
+            part, (values, _, pending, n_pending) = item
+            table_fitness_pending(visibility.sorted_points_w, state_index, table_rows,
+                                  centres[part], rotations[part], table.codes, DEPTH_OF_CODE,
+                                  table.grid, code, *arguments, pending, n_pending, values)
+            out[part] = values
+
+        cuts = np.linspace(0, len(centres), min(n_threads, len(centres)) + 1).astype(int)
+        parts = [slice(a, b) for a, b in zip(cuts[:-1], cuts[1:], strict=True) if b > a]
+        try:
+            results = run_threads(list(enumerate(parts)), score, n_threads)
+            requests = np.concatenate([r for _, r, _, _ in results])
+            table.cast_requests(requests[:, 0], requests[:, 1], n_threads)
+        except BaseException:
+            # Interrupted between asking and casting: the bins asked for are asked again.
+            table.codes[table.codes == REQUESTED] = NOT_CAST
+            raise
+        run_threads(list(zip(parts, results, strict=True)), finish, n_threads)
         return out + self.baseline(kind)
 
     def baseline(self, kind: str) -> float:

@@ -396,6 +396,11 @@ def _max_filter(values: np.ndarray, radius: int) -> np.ndarray:
                       -np.inf, 1)
 
 
+def max_filter(values: np.ndarray, radius: int) -> np.ndarray:
+    """(ny, nx) float64: the maximum over the (2 radius + 1)^2 square around each cell."""
+    return _max_filter(np.asarray(values, dtype=np.float64), radius)
+
+
 def _window_1d(values: np.ndarray, radius: int, op, neutral: float, axis: int) -> np.ndarray:
     """Running ``op`` (np.minimum or np.maximum) over a centred window of 2 radius + 1 along
     ``axis``, van Herk / Gil-Werman: prefix and suffix scans within blocks of the window's

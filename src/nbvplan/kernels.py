@@ -1,14 +1,22 @@
-"""Fused per-vertex kernels (Numba) for scoring a candidate camera from the sky table.
+"""Fused per-vertex kernels (Numba) for scoring candidate cameras from the depth table.
 
-Measured reason (benchmarks/plan_speed.py): scoring a candidate from the sky table in numpy
+Measured reason (benchmarks/plan_speed.py): scoring a candidate from a direction table in numpy
 costs ~6 ms for 26k vertices in view, almost all of it memory traffic between a dozen array
 passes; one compiled pass over the vertices does the frustum test, the bilinear table lookup
 and the J_v or J_d sum at once, in a fraction of that, and releases the GIL so candidates
 score in parallel on threads.
 
+The depth table is filled lazily: where a lookup meets a bin whose ray is not cast yet, the
+kernel marks it requested, lists it, and lists the vertex as pending for that candidate; the
+caller casts the listed rays and adds the pending vertices (:func:`table_fitness_pending`,
+:meth:`nbvplan.fitness.CoverageState.table_fitness_poses`). A round sees only the bins cast
+before it, so a candidate's sum does not depend on the order in which candidates or threads
+asked for them.
+
 The maths is that of :mod:`nbvplan.visibility` (frustum planes, octahedral bins) and
 :mod:`nbvplan.fitness` (alpha, packed information matrices, closed-form log det); the tests
-check the kernel against those numpy versions.
+check the kernel against those numpy versions. Compiled once, cached on disk (``cache=True``),
+so a second process loads the machine code instead of compiling it.
 """
 
 from __future__ import annotations
@@ -21,52 +29,130 @@ from numba import njit
 VISIBILITY = 0
 GEOMETRY = 1
 
+_NOT_CAST = 0
+_REQUESTED = 1
+
 
 @njit(cache=True, nogil=True, fastmath=False)
-def sky_fitness_batch(points, subset_index, table_rows, cell_start, cell_stop, cell_centres,
-                      cell_radii, centres, normals, rotations, min_depth, clear, row_bytes, grid,
-                      kind, alpha, information, log_det, focal, eps, out):  # pragma: no cover
-    """Estimated J_v or J_d gain of P candidate cameras from the sky table, into ``out`` (P,).
+def table_fitness_batch(points, subset_index, table_rows, cell_start, cell_stop, cell_centres,
+                        cell_radii, centres, normals, rotations, min_depth, codes, depth_of_code,
+                        grid, kind, alpha, information, log_det, focal, eps, out, requests,
+                        n_requests, pending, n_pending):  # pragma: no cover
+    """Estimated J_v or J_d gain of P candidate cameras from the depth table, into ``out`` (P,).
 
     Parameters
     ----------
     points : (K, 3) float64 vertex positions in cell order, metres
     subset_index : (K,) int64 cell-ordered row -> index into the fitness state
-    table_rows : (K,) int64 cell-ordered row -> row of the sky table
+    table_rows : (K,) int64 cell-ordered row -> row of the depth table
     cell_start, cell_stop : (C,) int64 rows of each cell; cell_centres : (C, 3), cell_radii : (C,)
         bounding spheres of the cells (see visibility._CellIndex)
     centres : (P, 3) camera centres; normals : (P, 5, 3) inward frustum normals (row 0 forward);
     rotations : (P, 3, 3) R_cam_from_world
     min_depth : near-plane distance along the forward axis, metres
-    clear : (R * row_bytes,) uint8 flattened bit-packed sky table (bin (i, j) of row r is bit
-        i * G + j of its row, little-endian); row_bytes : bytes per row; grid : G
+    codes : (G * G, R) uint8 depth table, bin-major (bin (i, j) is row i * G + j); codes 0
+        (not cast) and 1 (requested) have no distance yet; written: 0 -> 1 for the bins this
+        call requests
+    depth_of_code : (256,) float64 metres each code stands for (visibility.DEPTH_OF_CODE)
+    grid : G
     kind : VISIBILITY or GEOMETRY
     alpha : (S,) J_v weights; information : (S, 6) packed I_i; log_det : (S,) log det(I_i + eps)
     focal : focal length in pixels; eps : J_d prior
-    out : (P,) float64, written: the J_v sum or the J_d gain over the placed views
+    out : (P,) float64, written: the J_v sum or the J_d gain over the placed views, of the
+        vertices whose bins are cast
+    requests : (Q, 2) int64, written: (table row, bin) of the bins this call requests; room for
+        every lookup (P * K rows)
+    n_requests : (1,) int64, written: how many rows of ``requests`` were filled
+    pending : (Q, 2) int64, written: (candidate, cell-ordered row) of each vertex whose bin is
+        not cast yet, in order; :func:`table_fitness_pending` adds them once cast
+    n_pending : (1,) int64, written: how many rows of ``pending`` were filled
 
     Cells whose bounding sphere lies outside a frustum plane are skipped whole and cells wholly
     inside skip the per-vertex test, as :meth:`visibility.VertexVisibility.in_frustum` does.
+    A candidate's total is its cast vertices in cell order, then its pending ones in cell
+    order: the same sum whatever the threads, since a round sees the bins cast before it.
     """
+    n_requests[0] = 0
+    n_pending[0] = 0
     for p in range(centres.shape[0]):
-        out[p] = _one_camera(points, subset_index, table_rows, cell_start, cell_stop,
+        out[p] = _one_camera(p, points, subset_index, table_rows, cell_start, cell_stop,
                              cell_centres, cell_radii, centres[p], normals[p], rotations[p],
-                             min_depth, clear, row_bytes, grid, kind, alpha, information,
-                             log_det, focal, eps)
+                             min_depth, codes, depth_of_code, grid, kind, alpha, information,
+                             log_det, focal, eps, requests, n_requests, pending, n_pending)
 
 
 @njit(cache=True, nogil=True, fastmath=False)
-def _one_camera(points, subset_index, table_rows, cell_start, cell_stop, cell_centres,
-                cell_radii, centre, normals, rotation, min_depth, clear, row_bytes, grid, kind,
-                alpha, information, log_det, focal, eps):  # pragma: no cover
+def table_fitness_pending(points, subset_index, table_rows, centres, rotations, codes,
+                          depth_of_code, grid, kind, alpha, information, log_det, focal, eps,
+                          pending, n_pending, out):  # pragma: no cover
+    """Add the pending vertices of :func:`table_fitness_batch` to ``out``, their bins now cast
+    (arguments as there)."""
+    for q in range(n_pending[0]):
+        p = pending[q, 0]
+        row = pending[q, 1]
+        ox = points[row, 0] - centres[p, 0]
+        oy = points[row, 1] - centres[p, 1]
+        oz = points[row, 2] - centres[p, 2]
+        code = codes[_bin(ox, oy, oz, grid), table_rows[row]]
+        if ox * ox + oy * oy + oz * oz < depth_of_code[code] ** 2:
+            out[p] += _gain(kind, subset_index[row], ox, oy, oz, rotations[p], alpha,
+                            information, log_det, focal, eps)
+
+
+@njit(cache=True, nogil=True, fastmath=False, inline="always")
+def _bin(ox, oy, oz, g):  # pragma: no cover
+    """Bin ``i * G + j`` of the direction from a vertex to a camera at offset ``o`` = vertex -
+    camera (full-sphere octahedral map, as visibility.octahedral_bins)."""
+    l1 = abs(ox) + abs(oy) + abs(oz)
+    px = -ox / l1
+    py = -oy / l1
+    if oz > 0.0:  # the camera is below the vertex: fold the lower hemisphere out
+        qx = (1.0 - abs(py)) * (1.0 if px >= 0.0 else -1.0)
+        qy = (1.0 - abs(px)) * (1.0 if py >= 0.0 else -1.0)
+        px = qx
+        py = qy
+    i = min(int((px + 1.0) * (0.5 * g)), g - 1)
+    j = min(int((py + 1.0) * (0.5 * g)), g - 1)
+    return i * g + j
+
+
+@njit(cache=True, nogil=True, fastmath=False, inline="always")
+def _gain(kind, index, ox, oy, oz, rotation, alpha, information, log_det, focal,
+          eps):  # pragma: no cover
+    """J_v weight or J_d log-det gain of one visible vertex (see fitness.information_terms)."""
+    if kind == VISIBILITY:
+        return alpha[index]
+    r0x, r0y, r0z = rotation[0, 0], rotation[0, 1], rotation[0, 2]
+    r1x, r1y, r1z = rotation[1, 0], rotation[1, 1], rotation[1, 2]
+    r2x, r2y, r2z = rotation[2, 0], rotation[2, 1], rotation[2, 2]
+    cx = r0x * ox + r0y * oy + r0z * oz
+    cy = r1x * ox + r1y * oy + r1z * oz
+    cz = r2x * ox + r2y * oy + r2z * oz
+    a = cx / cz
+    b = cy / cz
+    s2 = (focal / cz) ** 2
+    # Rows of A / s: u = r0 - a r2, v = r1 - b r2.
+    ux, uy, uz = r0x - a * r2x, r0y - a * r2y, r0z - a * r2z
+    vx, vy, vz = r1x - b * r2x, r1y - b * r2y, r1z - b * r2z
+    xx = information[index, 0] + s2 * (ux * ux + vx * vx) + eps
+    xy = information[index, 1] + s2 * (ux * uy + vx * vy)
+    xz = information[index, 2] + s2 * (ux * uz + vx * vz)
+    yy = information[index, 3] + s2 * (uy * uy + vy * vy) + eps
+    yz = information[index, 4] + s2 * (uy * uz + vy * vz)
+    zz = information[index, 5] + s2 * (uz * uz + vz * vz) + eps
+    det = xx * (yy * zz - yz * yz) - xy * (xy * zz - yz * xz) + xz * (xy * yz - yy * xz)
+    return math.log(max(det, 2.2250738585072014e-308)) - log_det[index]
+
+
+@njit(cache=True, nogil=True, fastmath=False)
+def _one_camera(p, points, subset_index, table_rows, cell_start, cell_stop, cell_centres,
+                cell_radii, centre, normals, rotation, min_depth, codes, depth_of_code, grid,
+                kind, alpha, information, log_det, focal, eps, requests, n_requests, pending,
+                n_pending):  # pragma: no cover
     lengths = np.empty(5)
     for j in range(5):
         lengths[j] = math.sqrt(normals[j, 0] ** 2 + normals[j, 1] ** 2 + normals[j, 2] ** 2)
     total = 0.0
-    g = grid
-    r0x, r0y, r0z = rotation[0, 0], rotation[0, 1], rotation[0, 2]
-    r1x, r1y, r1z = rotation[1, 0], rotation[1, 1], rotation[1, 2]
-    r2x, r2y, r2z = rotation[2, 0], rotation[2, 1], rotation[2, 2]
     for cell in range(cell_start.shape[0]):
         dx = cell_centres[cell, 0] - centre[0]
         dy = cell_centres[cell, 1] - centre[1]
@@ -100,51 +186,22 @@ def _one_camera(points, subset_index, table_rows, cell_start, cell_stop, cell_ce
                     continue
                 if not ox * normals[4, 0] + oy * normals[4, 1] + oz * normals[4, 2] > 0.0:
                     continue
-            # Direction vertex -> camera is -offset; octahedral coordinates of the hemisphere.
-            l1 = abs(ox) + abs(oy) + abs(oz)
-            px = -ox / l1
-            py = -oy / l1
-            x = (px + py + 1.0) * (0.5 * g) - 0.5
-            y = (px - py + 1.0) * (0.5 * g) - 0.5
-            x = min(max(x, 0.0), g - 1.0)
-            y = min(max(y, 0.0), g - 1.0)
-            i0 = min(int(x), g - 2)
-            j0 = min(int(y), g - 2)
-            fx = x - i0
-            fy = y - j0
-            base = table_rows[row] * row_bytes
-            k = i0 * g + j0
-            c00 = (clear[base + (k >> 3)] >> (k & 7)) & 1
-            c01 = (clear[base + ((k + 1) >> 3)] >> ((k + 1) & 7)) & 1
-            c10 = (clear[base + ((k + g) >> 3)] >> ((k + g) & 7)) & 1
-            c11 = (clear[base + ((k + g + 1) >> 3)] >> ((k + g + 1) & 7)) & 1
-            weight = ((c00 * (1.0 - fy) + c01 * fy) * (1.0 - fx)
-                      + (c10 * (1.0 - fy) + c11 * fy) * fx)
-            if weight <= 0.0:
+            table_row = table_rows[row]
+            k = _bin(ox, oy, oz, grid)
+            code = codes[k, table_row]
+            if code <= _REQUESTED:
+                if code == _NOT_CAST:
+                    codes[k, table_row] = _REQUESTED
+                    requests[n_requests[0], 0] = table_row
+                    requests[n_requests[0], 1] = k
+                    n_requests[0] += 1
+                pending[n_pending[0], 0] = p
+                pending[n_pending[0], 1] = row
+                n_pending[0] += 1
                 continue
-            index = subset_index[row]
-            if kind == VISIBILITY:
-                total += weight * alpha[index]
-                continue
-            # J_d: A^T A of this camera at this vertex (see fitness.information_terms).
-            cx = r0x * ox + r0y * oy + r0z * oz
-            cy = r1x * ox + r1y * oy + r1z * oz
-            cz = r2x * ox + r2y * oy + r2z * oz
-            a = cx / cz
-            b = cy / cz
-            s2 = (focal / cz) ** 2
-            # Rows of A / s: u = r0 - a r2, v = r1 - b r2.
-            ux, uy, uz = r0x - a * r2x, r0y - a * r2y, r0z - a * r2z
-            vx, vy, vz = r1x - b * r2x, r1y - b * r2y, r1z - b * r2z
-            xx = information[index, 0] + s2 * (ux * ux + vx * vx) + eps
-            xy = information[index, 1] + s2 * (ux * uy + vx * vy)
-            xz = information[index, 2] + s2 * (ux * uz + vx * vz)
-            yy = information[index, 3] + s2 * (uy * uy + vy * vy) + eps
-            yz = information[index, 4] + s2 * (uy * uz + vy * vz)
-            zz = information[index, 5] + s2 * (uz * uz + vz * vz) + eps
-            det = (xx * (yy * zz - yz * yz) - xy * (xy * zz - yz * xz)
-                   + xz * (xy * yz - yy * xz))
-            total += weight * (math.log(max(det, 2.2250738585072014e-308)) - log_det[index])
+            if ox * ox + oy * oy + oz * oz < depth_of_code[code] ** 2:
+                total += _gain(kind, subset_index[row], ox, oy, oz, rotation, alpha,
+                               information, log_det, focal, eps)
     return total
 
 
@@ -154,7 +211,15 @@ def warm_up() -> None:
     index = np.zeros(1, dtype=np.int64)
     normals = np.array([[[0.0, 0.0, -1.0], [1.0, 0, -1], [0, 1.0, -1], [-1.0, 0, -1],
                          [0, -1.0, -1]]])
-    sky_fitness_batch(points, index, index, index, index + 1, points.copy(), np.ones(1),
-                      np.array([[0.0, 0.0, 10.0]]), normals, np.eye(3)[None], 1e-3,
-                      np.full(1, 255, dtype=np.uint8), 1, 2, GEOMETRY, np.ones(1),
-                      np.zeros((1, 6)), np.zeros(1), 100.0, 1.0, np.zeros(1))
+    centres, rotations = np.array([[0.0, 0.0, 10.0]]), np.eye(3)[None]
+    codes, depth_of_code = np.zeros((4, 1), dtype=np.uint8), np.full(256, np.inf)
+    pairs, count = np.zeros((1, 2), dtype=np.int64), np.zeros(1, dtype=np.int64)
+    for kind in (VISIBILITY, GEOMETRY):
+        out = np.zeros(1)
+        table_fitness_batch(points, index, index, index, index + 1, points.copy(), np.ones(1),
+                            centres, normals, rotations, 1e-3, codes, depth_of_code, 2, kind,
+                            np.ones(1), np.zeros((1, 6)), np.zeros(1), 100.0, 1.0, out,
+                            pairs.copy(), count.copy(), pairs, count)
+        table_fitness_pending(points, index, index, centres, rotations, codes, depth_of_code,
+                              2, kind, np.ones(1), np.zeros((1, 6)), np.zeros(1), 100.0, 1.0,
+                              pairs, count, out)

@@ -4,8 +4,11 @@ candidate set needs no search and lives in :func:`nbvplan.planner.select_views`.
 This is the only module that imports DEAP. Its global state (``creator`` classes and the stdlib
 ``random`` generator its operators draw from) stays here; callers get our own types.
 
-An individual is a gene vector (x_m, y_m, z_m, pitch_deg, yaw_deg). x, y, z and pitch are
-clipped to their bounds after crossover and mutation; yaw wraps to [0, 360).
+An individual is a gene vector (x_m, y_m, altitude_m, pitch_deg, yaw_deg). x, y, the altitude
+and pitch are clipped to their bounds after crossover and mutation; yaw wraps to [0, 360). The
+altitude gene is the camera's z, or, with a terrain-following band
+(:class:`~nbvplan.altitude.AltitudeBand`), its height above the surface the band follows
+(:meth:`SearchBounds.positions_m`).
 """
 
 from __future__ import annotations
@@ -15,11 +18,15 @@ import random
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from nbvplan.checks import check_integer, check_interval, check_number
 from nbvplan.errors import InputError
+
+if TYPE_CHECKING:
+    from nbvplan.altitude import AltitudeBand
 
 MAX_RANGE = 1e7
 """Widest accepted range of one gene (metres or degrees): beyond it is a unit mistake."""
@@ -49,9 +56,12 @@ class SearchBounds:
     y_m: tuple[float, float]
     """Camera y range (the area of interest, north)."""
     z_m: tuple[float, float]
-    """Camera altitude range (the safe flight band)."""
+    """Range of the altitude gene: the camera's z (the safe flight band) or, with
+    ``altitude``, its height above the surface that band follows."""
     pitch_deg: tuple[float, float] = (-90.0, -20.0)
     """Gimbal pitch range; 0 = horizon, -90 = nadir."""
+    altitude: AltitudeBand | None = None
+    """A terrain-following band that turns the altitude gene into z; None: the gene is z."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "x_m", _check_interval("x_m", self.x_m))
@@ -80,6 +90,14 @@ class SearchBounds:
     def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """(n, 5) genes uniform in the bounds."""
         return rng.uniform(self.lower, self.upper, size=(n, 5))
+
+    def positions_m(self, genes: np.ndarray) -> np.ndarray:
+        """(P, 3) float64 camera centres, metres, mesh frame, of (P, 5) genes."""
+        genes = np.asarray(genes, dtype=np.float64).reshape(-1, 5)
+        positions = genes[:, :3].copy()
+        if self.altitude is not None:
+            positions[:, 2] = self.altitude.z_m(genes[:, :2], genes[:, 2])
+        return positions
 
 
 @dataclass(frozen=True)
@@ -158,6 +176,16 @@ def _deap_types():
     return _DEAP_TYPES
 
 
+def _clone(individual):
+    """A copy of an individual (genes and fitness), as DEAP's default ``deepcopy`` makes, in a
+    tenth of its time."""
+    (individual_type,) = _deap_types()
+    copy = individual_type(individual)
+    if individual.fitness.valid:
+        copy.fitness.values = individual.fitness.values
+    return copy
+
+
 def evolve(objective: BatchObjective, bounds: SearchBounds, config: EvolutionConfig,
            rng: np.random.Generator,
            on_generation: Callable[[GenerationStats], None] | None = None,
@@ -181,6 +209,7 @@ def _evolve(objective, bounds, config, rng, on_generation, keep) -> SearchResult
     random.seed(int(rng.integers(2**63)))
     sigma = (bounds.upper - bounds.lower) * config.mutation_sigma_fraction
     toolbox = base.Toolbox()
+    toolbox.register("clone", _clone)
     toolbox.register("mate", tools.cxTwoPoint)
     toolbox.register("mutate", tools.mutGaussian, mu=0.0, sigma=list(sigma),
                      indpb=config.mutation_gene_prob)

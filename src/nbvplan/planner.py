@@ -13,13 +13,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from nbvplan.altitude import DEFAULT_CLEARANCE_RADIUS_M, DEFAULT_MAX_AGL_M, terrain_band
 from nbvplan.camera import Camera, Intrinsics, rotation_cam_from_world
-from nbvplan.checks import check_choice, check_integer, check_number
+from nbvplan.checks import check_choice, check_integer, check_interval, check_number
 from nbvplan.errors import InputError
 from nbvplan.fitness import FITNESS_KINDS, CoverageState, GeometryPrior, VisibilityWeights
+from nbvplan.ground import GroundModel
 from nbvplan.optimize import EvolutionConfig, GenerationStats, SearchBounds, evolve
 from nbvplan.scene import DEFAULT_SEGMENT_EPSILON, FaceLabel, Scene
-from nbvplan.visibility import DEFAULT_SKY_GRID, VertexVisibility, single_threaded_blas
+from nbvplan.visibility import DEFAULT_TABLE_GRID, VertexVisibility, single_threaded_blas
 
 ROI_KINDS = ("all", "ground")
 
@@ -40,9 +42,11 @@ vertices. On the 6 forests of benchmarks/plan_quality.py (sky table G = 32), 819
 100.3 % and 99.9 %."""
 
 DEFAULT_CLEARANCE_M = 5.0
-"""Default safe band: from this far above the highest point of the mesh ..."""
+"""Default safe band: from this far above the highest surface (canopy included) within
+``DEFAULT_CLEARANCE_RADIUS_M`` of the camera ..."""
 DEFAULT_BAND_HEIGHT_M = 20.0
-"""... up to this much higher."""
+"""... up to this much higher, and never more than ``DEFAULT_MAX_AGL_M`` above the ground
+beneath (see :mod:`nbvplan.altitude`)."""
 DEFAULT_PITCH_RANGE_DEG = (-90.0, -20.0)
 """Default gimbal pitch range of the search, degrees: nadir up to 20 degrees below the
 horizon."""
@@ -67,11 +71,12 @@ class PlannerConfig:
     exact: bool = False
     """Score every candidate of the search with exact ray queries to every vertex (the
     reference path). When False, the search scores candidates on a sample of
-    ``search_vertices`` vertices (from the scene's sky table when the whole pose box lies above
-    the mesh, else by ray queries) and re-scores its finalists exactly."""
-    sky_grid: int = DEFAULT_SKY_GRID
-    """Direction bins per side of the sky table (G x G rays per vertex, once per scene)."""
-    finalists: int = 8
+    ``search_vertices`` vertices from the scene's depth table (for cameras anywhere) and
+    re-scores its finalists exactly."""
+    table_grid: int = DEFAULT_TABLE_GRID
+    """Direction bins per side of the depth table (G x G bins over the sphere per vertex,
+    cast on demand, kept on the scene)."""
+    finalists: int = 4
     """How many of the search's best distinct candidates are re-scored exactly."""
     search_vertices: int = DEFAULT_SEARCH_VERTICES
     """Unless ``exact``: the search scores candidates on a spatially stratified sample of this
@@ -82,7 +87,7 @@ class PlannerConfig:
         check_choice("fitness", self.fitness, FITNESS_KINDS)
         check_number("segment_epsilon", self.segment_epsilon, 0.0, 0.1, low_open=True,
                      high_open=True)
-        for name, low, high in (("finalists", 1, 10_000), ("sky_grid", 2, 256),
+        for name, low, high in (("finalists", 1, 10_000), ("table_grid", 2, 256),
                                 ("search_vertices", 0, 1 << 40)):
             check_integer(name, getattr(self, name), low, high)
         if self.n_threads is not None:
@@ -124,9 +129,9 @@ class Plan:
     bounds: SearchBounds | None = None
     """The pose box of the evolutionary search (None for brute force)."""
     search: str = "exact"
-    """How the search scored candidates: ``exact`` (ray queries to every vertex of the region),
-    ``sky-table`` (lookups in the scene's sky table) or ``rays`` (ray queries); the last two
-    on ``n_search_vertices`` vertices, with the finalists re-scored exactly."""
+    """How the search scored candidates: ``exact`` (ray queries to every vertex of the region)
+    or ``table`` (lookups in the scene's depth table, on ``n_search_vertices`` vertices, with
+    the finalists re-scored exactly)."""
     n_search_vertices: int = 0
     """How many vertices the search scored candidates on (``n_roi_vertices`` when exact)."""
 
@@ -139,25 +144,50 @@ class Plan:
 def default_bounds(scene: Scene, area_m: tuple[float, float, float, float] | None = None,
                    z_range_m: tuple[float, float] | None = None,
                    pitch_range_deg: tuple[float, float] = DEFAULT_PITCH_RANGE_DEG,
-                   margin_m: float = DEFAULT_AREA_MARGIN_M) -> SearchBounds:
+                   margin_m: float = DEFAULT_AREA_MARGIN_M, *,
+                   agl_range_m: tuple[float, float] | None = None,
+                   ground: GroundModel | None = None,
+                   clearance_m: float = DEFAULT_CLEARANCE_M,
+                   band_height_m: float = DEFAULT_BAND_HEIGHT_M,
+                   max_agl_m: float = DEFAULT_MAX_AGL_M,
+                   clearance_radius_m: float = DEFAULT_CLEARANCE_RADIUS_M) -> SearchBounds:
     """Pose box: x, y over ``area_m`` (x0, y0, x1, y1), by default the mesh footprint grown by
-    ``margin_m`` on every side, and a safe altitude band.
+    ``margin_m`` on every side, and an altitude band.
 
     The margin lets a camera stand outside the area and look in under the crowns at its edge,
-    as the paper's "range close to the area of interest" allows. The default band starts
-    ``DEFAULT_CLEARANCE_M`` above the highest point of the mesh and is ``DEFAULT_BAND_HEIGHT_M``
-    high.
+    as the paper's "range close to the area of interest" allows. The altitude, one of:
+
+    - ``z_range_m`` (ZMIN, ZMAX): a fixed band of z in the mesh frame;
+    - ``agl_range_m`` (MIN, MAX): the camera's height above the ground beneath it (``ground``
+      where given, else the mesh's lowest surface), MAX at most ``max_agl_m``;
+    - neither (the default): terrain-following and safe, from ``clearance_m`` above the
+      highest surface (canopy included) within ``clearance_radius_m`` of the camera up to
+      ``band_height_m`` higher, never more than ``max_agl_m`` above the ground beneath.
+
+    See :mod:`nbvplan.altitude` for the surfaces.
     """
     lower, upper = scene.bounds_m
     if area_m is None:
         area_m = (lower[0] - margin_m, lower[1] - margin_m, upper[0] + margin_m,
                   upper[1] + margin_m)
-    if z_range_m is None:
-        z_range_m = (upper[2] + DEFAULT_CLEARANCE_M,
-                     upper[2] + DEFAULT_CLEARANCE_M + DEFAULT_BAND_HEIGHT_M)
     x0, y0, x1, y1 = area_m
-    return SearchBounds(x_m=(x0, x1), y_m=(y0, y1), z_m=tuple(z_range_m),
-                        pitch_deg=tuple(pitch_range_deg))
+    box = dict(x_m=(x0, x1), y_m=(y0, y1), pitch_deg=tuple(pitch_range_deg))
+    if z_range_m is not None and agl_range_m is not None:
+        raise InputError("", "agl_range_m", "give a z range or a range above ground, not both")
+    if z_range_m is not None:
+        return SearchBounds(z_m=tuple(z_range_m), **box)
+    max_agl = check_number("max_agl_m", max_agl_m, 0.0, 10_000.0, low_open=True)
+    area = (float(x0), float(y0), float(x1), float(y1))
+    if agl_range_m is not None:
+        low, high = check_interval("agl_range_m", agl_range_m, 0.0)
+        if high > max_agl:
+            raise InputError("", "agl_range_m", f"reaches {high:g} m above ground, over the "
+                             f"limit of {max_agl:g} m (max_agl_m)")
+        band = terrain_band(scene, area, "ground", ground)
+        return SearchBounds(z_m=(low, high), altitude=band, **box)
+    height = check_number("band_height_m", band_height_m, 0.0, 10_000.0)
+    band = terrain_band(scene, area, "floor", ground, clearance_m, clearance_radius_m, max_agl)
+    return SearchBounds(z_m=(0.0, height), altitude=band, **box)
 
 
 def roi_vertex_ids(scene: Scene, roi: str = "all") -> np.ndarray:
@@ -246,20 +276,25 @@ class _GreedyState:
                                        else n_search_vertices))
 
 
-def cameras_of(genes: np.ndarray, intrinsics: Intrinsics) -> list[Camera]:
-    """The cameras of (P, 5) gene vectors (x, y, z, pitch, yaw)."""
-    return [Camera(g[:3], g[3], g[4], intrinsics) for g in genes]
+def cameras_of(genes: np.ndarray, intrinsics: Intrinsics,
+               bounds: SearchBounds | None = None) -> list[Camera]:
+    """The cameras of (P, 5) gene vectors (x, y, altitude, pitch, yaw); the altitude is z
+    unless ``bounds`` has a terrain-following band."""
+    genes = np.asarray(genes, dtype=np.float64).reshape(-1, 5)
+    positions = genes[:, :3] if bounds is None else bounds.positions_m(genes)
+    return [Camera(p, g[3], g[4], intrinsics) for p, g in zip(positions, genes, strict=True)]
 
 
 class _SampledScorer:
-    """Scores candidates on a stratified sample of the ROI, by rays or by the sky table.
+    """Scores candidates on a stratified sample of the ROI, from the scene's depth table.
 
     The estimate is the fitness of a candidate that sees nothing plus the sampled gain scaled
     by ``n_roi / n_sample``, so it is on the scale of the exact fitness (the EA's history stays
-    comparable) while costing a fraction of it.
+    comparable) while costing a fraction of it. The table answers for a camera anywhere, so
+    this holds for every pose box.
     """
 
-    def __init__(self, state: _GreedyState, use_sky: bool):
+    def __init__(self, state: _GreedyState):
         config = state.config
         self.state = state
         full = state.visibility
@@ -270,39 +305,26 @@ class _SampledScorer:
         self.scale = full.n_points / max(len(self.sample), 1)
         # Index into the coverage state of each sampled vertex, in the sample's cell order.
         self.state_index = self.sample[self.visibility.sorted_subset_index]
-        self.sky = self.visibility.sky_table(config.sky_grid) if use_sky else None
-        if self.sky is not None:
-            from nbvplan.kernels import warm_up
+        self.table = self.visibility.depth_table(config.table_grid)
+        self.table_rows = self.table.rows(self.visibility.sorted_vertex_ids)
+        from nbvplan.kernels import warm_up
 
-            warm_up()  # compile before the threads start
+        warm_up()  # compile (or load) before the threads start
 
-    @property
-    def search(self) -> str:
-        return "rays" if self.sky is None else "sky-table"
+    search = "table"
 
-    def scores(self, genes: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
-        """(P,) estimated fitness of the poses ``genes`` ((P, 5): x, y, z, pitch, yaw)."""
+    def scores(self, genes: np.ndarray, bounds: SearchBounds,
+               intrinsics: Intrinsics) -> np.ndarray:
+        """(P,) estimated fitness of the poses ``genes`` ((P, 5): x, y, altitude, pitch,
+        yaw) in ``bounds``."""
         coverage, kind = self.state.coverage, self.state.config.fitness
         baseline = coverage.baseline(kind)
         genes = np.asarray(genes, dtype=np.float64)
-        if self.sky is None:
-            def estimate(camera: Camera) -> float:
-                seen = self.sample[self.visibility.visible(camera)]
-                return coverage.fitness(kind, camera, seen)
-
-            raw = np.array(self.visibility.map_threads(cameras_of(genes, intrinsics), estimate))
-        else:
-            rotations = rotation_cam_from_world(np.radians(genes[:, 3]), np.radians(genes[:, 4]))
-
-            def estimate_chunk(part: slice) -> np.ndarray:
-                return coverage.sky_fitness_poses(kind, genes[part, :3], rotations[part],
-                                                  intrinsics, self.visibility, self.sky,
-                                                  self.state_index)
-
-            # One compiled call per thread; the kernel releases the GIL.
-            bounds = np.linspace(0, len(genes), self.visibility.n_threads + 1).astype(int)
-            parts = [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a]
-            raw = np.concatenate(self.visibility.map_threads(parts, estimate_chunk))
+        rotations = rotation_cam_from_world(np.radians(genes[:, 3]), np.radians(genes[:, 4]))
+        raw = coverage.table_fitness_poses(kind, bounds.positions_m(genes), rotations,
+                                           intrinsics, self.visibility, self.table,
+                                           self.state_index, self.visibility.n_threads,
+                                           self.table_rows)
         return baseline + self.scale * (raw - baseline)
 
 
@@ -339,17 +361,13 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
     _check_views(n_views)
     config = config or PlannerConfig()
     state = _GreedyState(scene, initial, config, roi)
-    # The sky table answers only for cameras above every face (see SkyTable).
-    use_sky = bounds.z_m[0] > scene.bounds_m[1, 2]
-    samples = 0 < config.search_vertices < state.visibility.n_points
-    # Rays to every vertex are the exact search itself: nothing to estimate, nothing to re-score.
-    scorer = None if config.exact or not (use_sky or samples) else _SampledScorer(state, use_sky)
+    scorer = None if config.exact else _SampledScorer(state)
 
     def exact_objective(genes: np.ndarray) -> np.ndarray:
-        return state.score_poses(cameras_of(genes, intrinsics))
+        return state.score_poses(cameras_of(genes, intrinsics, bounds))
 
     def estimated_objective(genes: np.ndarray) -> np.ndarray:
-        return scorer.scores(genes, intrinsics)
+        return scorer.scores(genes, bounds, intrinsics)
 
     if len(done) > n_views:
         raise InputError("", "done", f"{len(done)} views done, but only {n_views} asked for")
@@ -363,6 +381,7 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
             if on_generation is not None:
                 on_generation(step, stats)
 
+        seen = None
         with single_threaded_blas():
             if scorer is None:
                 result = evolve(exact_objective, bounds, config.evolution, rng, report)
@@ -371,15 +390,20 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
                 result = evolve(estimated_objective, bounds, config.evolution, rng, report,
                                 keep=config.finalists)
                 finalists = np.array([g for g, _ in result.finalists])
-                exact = exact_objective(finalists)
-                best = int(np.argmax(exact))
-                genes, fitness = tuple(finalists[best]), float(exact[best])
+                # Exact fitness and visibility together: the winner's is placed as it is.
+                scored = state.visibility.map_visible(
+                    cameras_of(finalists, intrinsics, bounds),
+                    lambda camera, visible: (state.fitness(camera, visible), visible))
+                best = int(np.argmax([value for value, _ in scored]))
+                genes, (fitness, seen) = tuple(finalists[best]), scored[best]
+                fitness = float(fitness)
                 result = dataclasses.replace(result,
-                                             n_evaluations=result.n_evaluations + len(exact))
-        x, y, z, pitch, yaw = genes
+                                             n_evaluations=result.n_evaluations + len(scored))
         name = f"nbv_{step:02d}" if view_names is None else view_names[step - first_step]
-        camera = Camera((x, y, z), pitch, yaw, intrinsics, name=name)
-        seen = state.visibility.visible(camera)
+        position = bounds.positions_m(np.asarray(genes))[0]
+        camera = Camera(position, genes[3], genes[4], intrinsics, name=name)
+        if seen is None:
+            seen = state.visibility.visible(camera)
         view = state.place(step, camera, seen, fitness, history=result.history,
                            n_evaluations=result.n_evaluations)
         if on_view is not None:

@@ -49,7 +49,7 @@ class Scene:
     engine_origin_m: np.ndarray = field(init=False, repr=False)
     _engine: object = field(init=False, repr=False)
     cache: dict = field(init=False, repr=False, default_factory=dict)
-    """Derived per-scene data built once on demand (e.g. the sky table of
+    """Derived per-scene data built once on demand (e.g. the depth table of
     :mod:`nbvplan.visibility`), keyed by its builder."""
 
     def __post_init__(self) -> None:
@@ -208,7 +208,7 @@ class Scene:
         finding the first hit as :meth:`cast_rays` does).
 
         ``origins_e``: (M, 3) float32 from :meth:`to_engine_frame`; ``directions``: (M, 3)
-        float32. The sky table casts millions of rays and builds both arrays in float32 itself.
+        float32.
         """
         if len(directions) == 0:
             return np.zeros(0, dtype=bool)
@@ -216,6 +216,20 @@ class Scene:
                                np.ascontiguousarray(directions, dtype=np.float32),
                                query="OCCLUDED")
         return np.asarray(hit) != -1
+
+    def engine_first_hit(self, origins_e: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """(M,) float32 distance along each ray to the first face, ``inf`` where it hits none.
+
+        ``origins_e``: (M, 3) float32 from :meth:`to_engine_frame`; ``directions``: (M, 3)
+        float32 unit vectors. The depth table casts its rays through this.
+        """
+        if len(directions) == 0:
+            return np.zeros(0, dtype=np.float32)
+        result = np.array(self._engine.run(np.ascontiguousarray(origins_e, dtype=np.float32),
+                                           np.ascontiguousarray(directions, dtype=np.float32),
+                                           query="DISTANCE"), dtype=np.float32)
+        result[result >= _ENGINE_MISS] = np.inf  # Embree's tfar of a miss: 1e37
+        return result
 
     def cast_rays(self, origins_w: np.ndarray, directions_w: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray]:
@@ -242,6 +256,10 @@ class Scene:
         distance = np.asarray(result["tfar"]).astype(np.float64)
         distance[face_index < 0] = np.inf
         return face_index, distance
+
+
+_ENGINE_MISS = np.float32(1e36)
+"""Distances from the engine at or above this are misses."""
 
 
 def _non_degenerate(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:

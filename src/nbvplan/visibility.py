@@ -7,6 +7,7 @@ vertex's own faces do not count, crosses no face of the mesh.
 
 from __future__ import annotations
 
+import math
 import os
 import threading
 from collections.abc import Callable, Sequence
@@ -29,15 +30,42 @@ MIN_DEPTH_M = 1e-3
 CELL_SIZE_M = 2.0
 """Edge of the cubic cells that the frustum cull rejects wholesale."""
 
-DEFAULT_SKY_GRID = 24
-"""Sky table resolution: G x G octahedral direction bins over the upper hemisphere (about
-6 degrees across a bin at G = 24). On the 6 forests of benchmarks/plan_quality.py, G = 24
-planned as well as G = 32 (99.8 % against 99.9 % of the exact search's J_d) for 56 % of
-the rays."""
+DEFAULT_TABLE_GRID = 16
+"""Depth table resolution: G x G octahedral direction bins over the whole sphere (about
+13 degrees across a bin at G = 16). On 4 default forests (20-view J_v plans, the
+terrain-following band and a fixed band above the canopy), G = 16, 24 and 32 reached the same
+exact J_v within 1 % (no order between them), with 2.2 M, 4.4 M and 7.1 M rays cast."""
 
-SKY_RAY_START_M = 3e-3
-"""Sky rays start this far from their vertex, clear of the vertex's own faces (the exact
-segments end about as far short of theirs: 1e-4 of a 30 m segment)."""
+TABLE_RAY_START_M = 3e-3
+"""Depth table rays start this far from their vertex, clear of the vertex's own faces (the
+exact segments end about as far short of theirs: 1e-4 of a 30 m segment)."""
+
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+_POOLS_LOCK = threading.Lock()
+_IN_POOL = threading.local()
+# A forked child has none of its parent's threads: it starts its own pools.
+os.register_at_fork(after_in_child=_POOLS.clear)
+
+
+def shared_pool(n_threads: int) -> ThreadPoolExecutor:
+    """The process's pool of ``n_threads`` worker threads, created once: starting threads
+    for every batch cost more than scoring a small batch (0.7 s over a 5-view plan)."""
+    with _POOLS_LOCK:
+        pool = _POOLS.get(n_threads)
+        if pool is None:
+            pool = _POOLS[n_threads] = ThreadPoolExecutor(
+                max_workers=n_threads, thread_name_prefix="nbvplan",
+                initializer=lambda: setattr(_IN_POOL, "active", True))
+        return pool
+
+
+def run_threads(items: Sequence, work: Callable[[object], T], n_threads: int) -> list[T]:
+    """``work(item)`` for each item on the shared pool (in this thread when ``n_threads`` is
+    1, for fewer than 2 items, or when already inside a pool thread); results in order."""
+    items = list(items)
+    if n_threads == 1 or len(items) < 2 or getattr(_IN_POOL, "active", False):
+        return [work(item) for item in items]
+    return list(shared_pool(n_threads).map(work, items))
 
 
 def single_threaded_blas():
@@ -148,8 +176,10 @@ class VertexVisibility:
                                                        self.epsilon)
         return np.sort(self._cells.order[rows[~occluded]])
 
-    def estimated_visible(self, camera: Camera, sky: SkyTable) -> tuple[np.ndarray, np.ndarray]:
-        """Visibility from the sky table instead of ray queries (cameras above all geometry).
+    def estimated_visible(self, camera: Camera, table: DepthTable
+                          ) -> tuple[np.ndarray, np.ndarray]:
+        """Visibility from the depth table instead of ray queries (the numpy reference of the
+        kernel).
 
         Returns
         -------
@@ -157,7 +187,7 @@ class VertexVisibility:
         weights : (V,) float64 in (0, 1]: the estimated probability that each is visible
         """
         rows, offsets = self._frustum_rows(camera)
-        weights = sky.clear_fraction(self._sorted_vertex_ids[rows], -offsets)
+        weights = table.visible_fraction(self._sorted_vertex_ids[rows], offsets)
         keep = weights > 0.0
         return self._cells.order[rows[keep]], weights[keep]
 
@@ -177,21 +207,17 @@ class VertexVisibility:
     def map_threads(self, items: Sequence, work: Callable[[object], T]) -> list[T]:
         """``work(item)`` for each item (cameras, chunks of poses) on this object's threads,
         BLAS on one thread; results in the order of ``items``."""
-        items = list(items)
         with single_threaded_blas():
-            if self.n_threads == 1 or len(items) < 2:
-                return [work(item) for item in items]
-            with ThreadPoolExecutor(max_workers=min(self.n_threads, len(items))) as pool:
-                return list(pool.map(work, items))
+            return run_threads(items, work, self.n_threads)
 
-    def sky_table(self, grid: int = DEFAULT_SKY_GRID) -> SkyTable:
-        """The scene's sky table with rows for at least these vertices (built on demand, kept
-        on the scene so that later plans on the same scene reuse it)."""
-        key = ("sky_table", grid)
+    def depth_table(self, grid: int = DEFAULT_TABLE_GRID) -> DepthTable:
+        """The scene's depth table with rows for at least these vertices (kept on the scene,
+        so that later plans and searches on the same scene reuse the rays already cast)."""
+        key = ("depth_table", grid)
         table = self.scene.cache.get(key)
         if table is None:
-            table = self.scene.cache[key] = SkyTable(self.scene, grid)
-        table.ensure(self.vertex_ids, self.n_threads)
+            table = self.scene.cache.setdefault(key, DepthTable(self.scene, grid))
+        table.ensure(self._sorted_vertex_ids)  # in cell order: see DepthTable
         return table
 
     def view_counts(self, cameras: Sequence[Camera]) -> np.ndarray:
@@ -287,123 +313,190 @@ class _CellIndex:
         return np.cumsum(steps)
 
 
-class SkyTable:
-    """Whether the ray from each vertex towards each direction bin of the sky is clear.
+NOT_CAST = 0
+"""Depth table code of a (vertex, bin) whose ray has not been cast yet."""
+REQUESTED = 1
+"""Depth table code of a (vertex, bin) that a kernel asked for in the current round."""
+CLEAR = 255
+"""Depth table code of a ray that leaves the mesh."""
+DEPTH_NEAREST_M = 0.05
+"""Hits nearer than this get code 2: no camera farther away sees the vertex along that bin."""
+DEPTH_FARTHEST_M = 5000.0
+"""Codes 3..254 step geometrically from ``DEPTH_NEAREST_M`` up to this distance (4.7 % a
+step); a hit beyond it counts as this far."""
+_DEPTH_RATIO = (DEPTH_FARTHEST_M / DEPTH_NEAREST_M) ** (1.0 / 251.0)
+DEPTH_OF_CODE = np.concatenate([[0.0, 0.0, 0.0],
+                                DEPTH_NEAREST_M * _DEPTH_RATIO ** np.arange(252.0), [np.inf]])
+"""(256,) float64, metres: the distance each code stands for, rounded down (so a camera
+nearer than it sees the vertex): 0 for codes 0-2, ``inf`` for :data:`CLEAR`."""
 
-    For a camera above every face of the mesh, the segment from a vertex up to the camera is
-    clear exactly when the whole ray from the vertex in that direction is: beyond the camera
-    there is nothing left to hit. So one table per scene, G x G rays per vertex, answers every
-    such camera by a lookup. Directions map to the square by the octahedral map of the upper
-    hemisphere; a lookup interpolates bilinearly between the 4 nearest bin centres, so it
-    returns the estimated probability that the vertex is visible, not a yes/no.
 
-    Rows are cast on demand by :meth:`ensure`, for the vertices a search asks about only, and
-    stored compactly: a 2-million-vertex mesh whose search looks at 16,384 of them holds 16,384
-    rows of 72 bytes (1.2 MB at G = 24), not 2 million.
+def depth_codes(distance_m: np.ndarray) -> np.ndarray:
+    """(M,) uint8 depth table codes of hit distances in metres (``inf``: no hit)."""
+    distance = np.asarray(distance_m, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        step = np.floor(np.log(distance / DEPTH_NEAREST_M) / math.log(_DEPTH_RATIO))
+    codes = np.where(distance < DEPTH_NEAREST_M, 2, 3 + np.clip(np.nan_to_num(step), 0, 251))
+    codes = np.where(np.isinf(distance), CLEAR, codes)
+    # Rounding of the logarithm: the code's distance must never exceed the hit's.
+    over = (codes < CLEAR) & (DEPTH_OF_CODE[codes.astype(np.int64)] > distance)
+    codes = np.where(over, codes - 1, codes)
+    return codes.astype(np.uint8)
+
+
+def octahedral_bins(directions: np.ndarray, grid: int) -> np.ndarray:
+    """(M,) int64 bin ``i * G + j`` of directions on the full-sphere octahedral map.
+
+    Parameters
+    ----------
+    directions : (M, 3) float, any length > 0
+    grid : G, bins per side of the map
+    """
+    d = np.asarray(directions, dtype=np.float64)
+    l1 = np.abs(d).sum(axis=1)
+    px, py = d[:, 0] / l1, d[:, 1] / l1
+    lower = d[:, 2] < 0
+    sx, sy = np.where(px >= 0, 1.0, -1.0), np.where(py >= 0, 1.0, -1.0)
+    fx, fy = (1.0 - np.abs(py)) * sx, (1.0 - np.abs(px)) * sy
+    px, py = np.where(lower, fx, px), np.where(lower, fy, py)
+    i = np.minimum(((px + 1.0) * (0.5 * grid)).astype(np.int64), grid - 1)
+    j = np.minimum(((py + 1.0) * (0.5 * grid)).astype(np.int64), grid - 1)
+    return i * grid + j
+
+
+class DepthTable:
+    """How far each vertex sees along each direction bin: the distance to the first face.
+
+    A camera at distance d from a vertex, in the direction of bin b, sees the vertex when the
+    ray from the vertex along b reaches d before it hits a face. So one table per scene answers
+    every camera, wherever it stands (above the canopy, below the tree tops, between hills,
+    at the margin looking in), exact up to the bin: the ray runs along the bin's centre
+    direction, not along the camera's own, and its distance is kept to 4.7 %. Directions map
+    to a G x G square by the octahedral map of the whole sphere (about 13 degrees across a
+    bin at G = 16); a lookup reads the bin the direction falls in.
+
+    Rows (vertices) are added by :meth:`ensure`; the rays themselves are cast only when a
+    lookup needs them (:meth:`cast_requests`, :meth:`fill`): a search looks along a small part
+    of the G x G directions of each vertex, so most bins are never cast. Entries are one byte
+    (:func:`depth_codes`), so 16 384 rows take 4 MB at G = 16. They are stored bin by bin,
+    rows in the order the vertices were added (the cell order of the search's sample): the
+    vertices of a cell see a distant camera in the same bin, so a kernel walking a cell reads
+    consecutive bytes, not one cache line per vertex.
     """
 
-    def __init__(self, scene: Scene, grid: int = DEFAULT_SKY_GRID):
+    def __init__(self, scene: Scene, grid: int = DEFAULT_TABLE_GRID):
         if isinstance(grid, bool) or not isinstance(grid, int) or not 2 <= grid <= 256:
-            raise InputError("", "sky_grid", f"must be an integer in 2..256, got {grid!r}")
+            raise InputError("", "table_grid", f"must be an integer in 2..256, got {grid!r}")
         self.scene = scene
         self.grid = grid
+        self.n_bins = grid * grid
+        """Bins per row: bin (i, j) is column ``i * G + j``."""
         self.row_of_vertex = np.full(scene.n_vertices, -1, dtype=np.int64)
-        """(N,) int64: the table row of each mesh vertex, -1 where not cast yet."""
-        self.row_bytes = (grid * grid + 7) // 8
-        """Bytes per row: one bit per bin, bin (i, j) is bit ``i * G + j`` (little-endian)."""
-        self.packed = np.zeros((0, self.row_bytes), dtype=np.uint8)
-        """(R, row_bytes) uint8: the rows, 8 bins a byte, so a lookup touches one cache line
-        and 16 384 rows fit in 1.2 MB at G = 24."""
+        """(N,) int64: the table row of each mesh vertex, -1 where it has none yet."""
+        self.vertex_of_row = np.zeros(0, dtype=np.int64)
+        """(R,) int64: the mesh vertex of each row."""
+        self.codes = np.zeros((self.n_bins, 0), dtype=np.uint8)
+        """(G * G, R) uint8: the entries, bin-major (see :func:`depth_codes`, ``NOT_CAST``,
+        ``REQUESTED``)."""
+        self.directions = self.bin_directions(grid).reshape(-1, 3)
+        """(G * G, 3) float64 unit directions of the bin centres."""
+        self._directions_f32 = self.directions.astype(np.float32)
+        self._lift_f32 = (TABLE_RAY_START_M * self.directions).astype(np.float32)
+        self.n_cast = 0
+        """How many rays have been cast into the table."""
         self._lock = threading.Lock()
 
     @property
     def n_rows(self) -> int:
-        """How many vertices have been cast."""
-        return len(self.packed)
-
-    @property
-    def clear(self) -> np.ndarray:
-        """(R, G, G) bool: True where the ray from row r's vertex to bin (i, j)'s centre is
-        clear (unpacked; for inspection and the numpy reference path)."""
-        g = self.grid
-        bits = np.unpackbits(self.packed, axis=1, count=g * g, bitorder="little")
-        return bits.reshape(-1, g, g).astype(bool)
+        return len(self.vertex_of_row)
 
     @staticmethod
     def bin_directions(grid: int) -> np.ndarray:
-        """(G, G, 3) unit directions of the bin centres (upper hemisphere, z >= 0)."""
-        centres = (np.arange(grid) + 0.5) / grid
-        u, v = np.meshgrid(centres, centres, indexing="ij")
-        px, py = u + v - 1.0, u - v
+        """(G, G, 3) unit directions of the bin centres over the whole sphere."""
+        centres = (np.arange(grid) + 0.5) / grid * 2.0 - 1.0
+        px, py = np.meshgrid(centres, centres, indexing="ij")
         pz = 1.0 - np.abs(px) - np.abs(py)
-        d = np.stack([px, py, pz], axis=-1)
+        lower = pz < 0
+        fx = (1.0 - np.abs(py)) * np.where(px >= 0, 1.0, -1.0)
+        fy = (1.0 - np.abs(px)) * np.where(py >= 0, 1.0, -1.0)
+        d = np.stack([np.where(lower, fx, px), np.where(lower, fy, py), pz], axis=-1)
         return d / np.linalg.norm(d, axis=-1, keepdims=True)
 
-    def ensure(self, vertex_ids: np.ndarray, n_threads: int | None = None,
-               chunk: int = 256) -> None:
-        """Cast the G x G rays of every listed vertex not cast yet (threads over chunks)."""
+    def ensure(self, vertex_ids: np.ndarray) -> None:
+        """Give every listed vertex a row, new rows in the order listed (their rays are cast
+        on demand)."""
         with self._lock:
-            todo = np.unique(np.asarray(vertex_ids, dtype=np.int64))
+            ids = np.asarray(vertex_ids, dtype=np.int64)
+            _, first_seen = np.unique(ids, return_index=True)
+            todo = ids[np.sort(first_seen)]
             todo = todo[self.row_of_vertex[todo] < 0]
             if len(todo) == 0:
                 return
-            directions = self.bin_directions(self.grid).reshape(-1, 3)
-            n_bins = len(directions)
-            # In the engine's float32 frame from the start: numpy work here holds the GIL, so
-            # the less of it, the better the threads scale.
-            tiled = np.tile(directions.astype(np.float32), (chunk, 1))
-            lift = (SKY_RAY_START_M * directions).astype(np.float32)
-            points_e = self.scene.to_engine_frame(self.scene.vertices_m[todo])
             first = self.n_rows
-            fresh = np.zeros((len(todo), self.row_bytes), dtype=np.uint8)
-
-            def work(start: int) -> None:
-                stop = min(start + chunk, len(todo))
-                origins = (points_e[start:stop, None, :] + lift[None]).reshape(-1, 3)
-                blocked = self.scene.engine_rays_blocked(origins,
-                                                         tiled[:(stop - start) * n_bins])
-                fresh[start:stop] = np.packbits(~blocked.reshape(stop - start, n_bins), axis=1,
-                                                bitorder="little")
-
-            threads = default_thread_count() if n_threads is None else max(1, n_threads)
-            with single_threaded_blas(), ThreadPoolExecutor(max_workers=threads) as pool:
-                list(pool.map(work, range(0, len(todo), chunk)))
-            self.packed = np.concatenate([self.packed, fresh])
+            self.codes = np.concatenate([self.codes, np.zeros((self.n_bins, len(todo)),
+                                                              dtype=np.uint8)], axis=1)
+            self.vertex_of_row = np.concatenate([self.vertex_of_row, todo])
             self.row_of_vertex[todo] = np.arange(first, first + len(todo))
 
     def rows(self, vertex_ids: np.ndarray) -> np.ndarray:
-        """(M,) int64 table rows of mesh vertices that have been cast."""
+        """(M,) int64 table rows of mesh vertices that have one."""
         rows = self.row_of_vertex[np.asarray(vertex_ids, dtype=np.int64)]
         if len(rows) and rows.min() < 0:
-            raise ValueError("sky table: a vertex was looked up before it was cast")
+            raise ValueError("depth table: a vertex was looked up before it had a row")
         return rows
 
-    def clear_fraction(self, vertex_ids: np.ndarray, directions: np.ndarray) -> np.ndarray:
-        """Bilinear estimate in [0, 1] that each vertex sees along its direction.
+    def cast_requests(self, rows: np.ndarray, bins: np.ndarray,
+                      n_threads: int | None = None, chunk: int = 8192) -> None:
+        """Cast the rays of the (row, bin) pairs given and store their codes (threads over
+        chunks; a pair listed twice is cast twice, to the same value)."""
+        rows = np.asarray(rows, dtype=np.int64)
+        bins = np.asarray(bins, dtype=np.int64)
+        if len(rows) == 0:
+            return
+        points_e = self.scene.to_engine_frame(self.scene.vertices_m[self.vertex_of_row[rows]])
+        codes = np.empty(len(rows), dtype=np.uint8)
+
+        def work(start: int) -> None:
+            part = slice(start, min(start + chunk, len(rows)))
+            directions = self._directions_f32[bins[part]]
+            distance = self.scene.engine_first_hit(points_e[part] + self._lift_f32[bins[part]],
+                                                   directions)
+            codes[part] = depth_codes(distance.astype(np.float64) + TABLE_RAY_START_M)
+
+        threads = default_thread_count() if n_threads is None else max(1, n_threads)
+        run_threads(range(0, len(rows), chunk), work, threads)
+        self.codes[bins, rows] = codes
+        self.n_cast += len(rows)
+
+    def fill(self, rows: np.ndarray, bins: np.ndarray, n_threads: int | None = None) -> None:
+        """Cast whichever of the (row, bin) pairs are not cast yet."""
+        rows = np.asarray(rows, dtype=np.int64).ravel()
+        bins = np.asarray(bins, dtype=np.int64).ravel()
+        missing = self.codes[bins, rows] <= REQUESTED
+        if missing.any():
+            key = np.unique(rows[missing] * self.n_bins + bins[missing])
+            self.cast_requests(key // self.n_bins, key % self.n_bins, n_threads)
+
+    def depth_m(self, rows: np.ndarray, bins: np.ndarray) -> np.ndarray:
+        """(M,) float64: the distance the table holds for (row, bin) pairs, rounded down (the
+        pairs must be cast)."""
+        return DEPTH_OF_CODE[self.codes[np.asarray(bins), np.asarray(rows)]]
+
+    def visible_fraction(self, vertex_ids: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+        """(M,) float64, 1.0 where the table says the camera at each offset sees its vertex,
+        else 0.0 (the numpy reference of the kernel; casts the bins it needs).
 
         Parameters
         ----------
-        vertex_ids : (M,) mesh vertex ids, already cast
-        directions : (M, 3) vectors from the vertex towards the camera, z > 0 (any length)
+        vertex_ids : (M,) mesh vertex ids that have rows
+        offsets : (M, 3) vertex minus camera centre, metres (the camera is at ``-offset``
+            from its vertex)
         """
         if len(vertex_ids) == 0:
             return np.zeros(0)
         rows = self.rows(vertex_ids)
-        g = self.grid
-        l1 = np.abs(directions).sum(axis=1)
-        px, py = directions[:, 0] / l1, directions[:, 1] / l1
-        # Continuous bin coordinates; bin centres sit at integers + 0.5.
-        x = np.clip((px + py + 1.0) * (0.5 * g) - 0.5, 0.0, g - 1.0)
-        y = np.clip((px - py + 1.0) * (0.5 * g) - 0.5, 0.0, g - 1.0)
-        i0 = np.minimum(x.astype(np.int64), g - 2)
-        j0 = np.minimum(y.astype(np.int64), g - 2)
-        fx, fy = x - i0, y - j0
-        flat = self.packed.reshape(-1)
-
-        def bin_clear(k: np.ndarray) -> np.ndarray:  # bit k of each row, as 0.0 or 1.0
-            return ((flat.take(rows * self.row_bytes + (k >> 3)) >> (k & 7)) & 1).astype(float)
-
-        k = i0 * g + j0
-        low = bin_clear(k) * (1 - fy) + bin_clear(k + 1) * fy
-        high = bin_clear(k + g) * (1 - fy) + bin_clear(k + g + 1) * fy
-        return low * (1 - fx) + high * fx
+        offsets = np.asarray(offsets, dtype=np.float64)
+        bins = octahedral_bins(-offsets, self.grid)
+        self.fill(rows, bins)
+        distance = np.linalg.norm(offsets, axis=1)
+        return (distance < self.depth_m(rows, bins)).astype(float)

@@ -221,9 +221,9 @@ OutFolderOption = Annotated[Path, typer.Option("--out", help="Output folder (cre
                                                               "needed).")]
 ExactOption = Annotated[bool, typer.Option(
     "--exact", help="Score every candidate with exact ray queries to every vertex (the "
-    "reference path; about 10x slower). By default candidates are scored on a sample of "
-    "16384 vertices (from a per-scene sky table when above the mesh) and the best few "
-    "re-scored exactly.")]
+    "reference path; 10x slower or more). By default candidates are scored on a sample of "
+    "16384 vertices from a per-scene depth table (the distance each vertex sees along each "
+    "direction, for cameras anywhere) and the best few re-scored exactly.")]
 OriginOption = Annotated[str | None, typer.Option(
     "--origin", help="LAT,LON,ALT (degrees, degrees, metres) of the mesh frame's origin, "
     "for geotagged photos; default: the camera file's origin, else the first photo.")]

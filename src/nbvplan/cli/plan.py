@@ -52,6 +52,7 @@ EVOLUTION_DEFAULTS = EvolutionConfig()
 PLAN_OPTION_NAMES = {"x_m": "--area", "y_m": "--area", "z_m": "--z-range",
                      "pitch_deg": "--pitch-range", "area_m": "--area"}
 """Configuration fields whose option is not named after the field (see option_name)."""
+_MAX_AGL = f"{PLAN_DEFAULTS.max_agl_m:g}"
 
 
 class _ProgressListener(PlanListener):
@@ -96,8 +97,21 @@ def plan(
         "--margin", help="Metres the default x/y bounds extend beyond the mesh footprint, so "
         "views can look in from outside.")] = PLAN_DEFAULTS.margin_m,
     z_range: Annotated[str | None, typer.Option(
-        "--z-range", help="ZMIN,ZMAX: camera altitude band in the mesh frame (default: 5 to "
-        "25 m above the mesh's top).")] = None,
+        "--z-range", help="ZMIN,ZMAX: a fixed camera altitude band, z in the mesh frame "
+        "(default: terrain-following, see --agl-range).")] = None,
+    agl_range: Annotated[str | None, typer.Option(
+        "--agl-range", help="MIN,MAX: camera height above the ground beneath it, metres (the "
+        "mesh's lowest surface, or the --ground model). Default: terrain-following and safe, "
+        "from --clearance above the highest surface (canopy included) within 5 m of the "
+        f"camera up to 20 m higher, never more than --max-agl ({_MAX_AGL} m) above the "
+        "ground.")] = None,
+    clearance: Annotated[float, typer.Option(
+        "--clearance", help="Metres the default band starts above the highest surface within "
+        "5 m of the camera.")] = PLAN_DEFAULTS.clearance_m,
+    max_agl: Annotated[float, typer.Option(
+        "--max-agl", help="Above-ground limit, metres: no default view flies higher above the "
+        "ground beneath it, and --agl-range may not reach above it.")
+    ] = PLAN_DEFAULTS.max_agl_m,
     pitch_range: Annotated[str, typer.Option(
         "--pitch-range", help="MIN,MAX gimbal pitch in degrees (-90 = nadir).")
     ] = ",".join(f"{v:g}" for v in PLAN_DEFAULTS.pitch_range_deg),
@@ -128,6 +142,8 @@ def plan(
         options = PlanOptions(
             views=views, fitness=fitness.value, area_m=parse_numbers(area, 4, "--area"),
             margin_m=margin, z_range_m=parse_numbers(z_range, 2, "--z-range"),
+            agl_range_m=parse_numbers(agl_range, 2, "--agl-range"), clearance_m=clearance,
+            max_agl_m=max_agl,
             pitch_range_deg=parse_numbers(pitch_range, 2, "--pitch-range"), roi=roi.value,
             model=scene_model(ground, canopy), evolution=evolution, exact=exact,
             n_threads=threads, seed=seed)

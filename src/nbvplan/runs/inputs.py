@@ -114,6 +114,8 @@ class PlanningInputs:
     """The mesh's OpenDroneMap grid frame, when the photos were put in it."""
     planning: PlanningScene | None = None
     """How ``scene`` was made from the mesh, when a scene model asked for more than the mesh."""
+    ground: GroundModel | None = None
+    """The ground model under the mesh, when the scene model has one (``--ground``)."""
 
     @property
     def placed(self) -> list[CameraRecord]:
@@ -143,4 +145,4 @@ def load_planning_inputs(mesh: Path, cameras: CameraSource,
         # The ground model and the planning scene made with it come from --ground.
         source = str(model.ground_file) if model.ground_file else f"--ground {model.ground}"
         raise InputError(source, error.field, error.message) from None
-    return PlanningInputs(planning.scene, camera_file, photo_frame, planning)
+    return PlanningInputs(planning.scene, camera_file, photo_frame, planning, ground)

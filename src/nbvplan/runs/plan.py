@@ -12,7 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from nbvplan.checks import check_choice, check_integer, check_number
+from nbvplan.altitude import DEFAULT_MAX_AGL_M
+from nbvplan.checks import check_choice, check_integer, check_interval, check_number
+from nbvplan.errors import InputError
 from nbvplan.fitness import FITNESS_KINDS
 from nbvplan.io.atomic import ensure_writable_dir
 from nbvplan.io.cameras import CameraFile, CameraRecord, write_camera_file
@@ -21,6 +23,7 @@ from nbvplan.io.plan_file import plan_camera_file
 from nbvplan.optimize import EvolutionConfig, GenerationStats, SearchBounds
 from nbvplan.planner import (
     DEFAULT_AREA_MARGIN_M,
+    DEFAULT_CLEARANCE_M,
     DEFAULT_PITCH_RANGE_DEG,
     ROI_KINDS,
     Plan,
@@ -50,7 +53,18 @@ class PlanOptions:
     margin_m: float = DEFAULT_AREA_MARGIN_M
     """How far the default x/y bounds extend beyond the mesh footprint, metres."""
     z_range_m: tuple[float, float] | None = None
-    """Camera altitude band in the mesh frame; None: the planner's default band."""
+    """Camera altitude band in the mesh frame (a fixed z); None: ``agl_range_m`` or the
+    planner's default band."""
+    agl_range_m: tuple[float, float] | None = None
+    """Camera height above the ground beneath it (the mesh's lowest surface, or the ground
+    model); None: ``z_range_m`` or the default band, terrain-following: from ``clearance_m``
+    above the highest surface within 5 m of the camera, 20 m high."""
+    clearance_m: float = DEFAULT_CLEARANCE_M
+    """How far the default band starts above the highest surface (canopy included) within
+    5 m of the camera, metres."""
+    max_agl_m: float = DEFAULT_MAX_AGL_M
+    """No default view flies higher than this above the ground beneath it, and
+    ``agl_range_m`` may not reach above it, metres (the drone limit of most countries)."""
     pitch_range_deg: tuple[float, float] = DEFAULT_PITCH_RANGE_DEG
     """Gimbal pitch range, degrees (-90 = nadir)."""
     roi: str = "all"
@@ -73,6 +87,15 @@ class PlanOptions:
         check_choice("fitness", self.fitness, FITNESS_KINDS)
         check_choice("roi", self.roi, ROI_KINDS)
         check_number("margin_m", self.margin_m, 0.0, MAX_MARGIN_M)
+        check_number("clearance_m", self.clearance_m, 0.0, 1000.0)
+        check_number("max_agl_m", self.max_agl_m, 0.0, 10_000.0, low_open=True)
+        if self.z_range_m is not None and self.agl_range_m is not None:
+            raise InputError("", "agl_range_m", "give --z-range or --agl-range, not both")
+        if self.agl_range_m is not None:
+            low, high = check_interval("agl_range_m", self.agl_range_m, 0.0)
+            if high > self.max_agl_m:
+                raise InputError("", "agl_range_m", f"reaches {high:g} m above ground, over "
+                                 f"the limit of {self.max_agl_m:g} m (--max-agl)")
         if self.n_threads is not None:
             check_integer("n_threads", self.n_threads, 1)
         # The ranges themselves are checked before anything is loaded.
@@ -88,6 +111,8 @@ class PlanOptions:
         """The options that change the plan, as JSON types (threads do not)."""
         return {"views": self.views, "fitness": self.fitness, "area": self.area_m,
                 "margin": self.margin_m, "z_range": self.z_range_m,
+                "agl_range": self.agl_range_m, "clearance": self.clearance_m,
+                "max_agl": self.max_agl_m,
                 "pitch_range": self.pitch_range_deg,
                 "population": self.evolution.population,
                 "generations": self.evolution.generations, "roi": self.roi,
@@ -141,7 +166,9 @@ def run_plan(mesh: Path, cameras: CameraSource, options: PlanOptions, out: Path,
     out_dir = ensure_writable_dir(out)
     placed, camera_file = inputs.placed, inputs.camera_file
     bounds = default_bounds(inputs.scene, options.area_m, options.z_range_m,
-                            options.pitch_range_deg, margin_m=options.margin_m)
+                            options.pitch_range_deg, margin_m=options.margin_m,
+                            agl_range_m=options.agl_range_m, ground=inputs.ground,
+                            clearance_m=options.clearance_m, max_agl_m=options.max_agl_m)
     first_step = 1 + max((r.step or 0 for r in placed if r.role == "planned"), default=0)
     names = free_view_names({r.camera.name for r in camera_file.cameras}, first_step,
                             options.views)

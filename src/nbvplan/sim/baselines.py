@@ -16,10 +16,12 @@ from nbvplan.sim.forest import Forest
 
 def random_views(bounds: SearchBounds, n: int, intrinsics: Intrinsics,
                  rng: np.random.Generator) -> list[Camera]:
-    """``n`` poses uniform in the planner's own pose box (the planner's search, minus search)."""
+    """``n`` poses uniform in the planner's own pose box (the planner's search, minus search);
+    with a terrain-following band, uniform in its altitude gene."""
     genes = bounds.repair(bounds.sample(n, rng))
-    return [Camera(g[:3], g[3], g[4], intrinsics, name=f"random_{i + 1:02d}")
-            for i, g in enumerate(genes)]
+    positions = bounds.positions_m(genes)
+    return [Camera(p, g[3], g[4], intrinsics, name=f"random_{i + 1:02d}")
+            for i, (p, g) in enumerate(zip(positions, genes, strict=True))]
 
 
 def random_nadir_views(forest: Forest, n: int, intrinsics: Intrinsics, altitude_m: float,

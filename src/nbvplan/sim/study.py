@@ -19,7 +19,7 @@ import numpy as np
 from nbvplan.camera import Camera
 from nbvplan.checks import check_choice, check_integer
 from nbvplan.errors import InputError
-from nbvplan.ground import estimate_ground
+from nbvplan.ground import GroundModel, estimate_ground
 from nbvplan.optimize import EvolutionConfig
 from nbvplan.planner import (
     DEFAULT_AREA_MARGIN_M,
@@ -198,9 +198,11 @@ def run_once(config: StudyConfig, run: int, n_threads: int | None = 1,
     initial_pixels = detect_targets(forest, initial, config.resolution_scale)
     results: dict[str, MethodResult] = {}
     for model in config.models:
-        scene = planning_model(forest, initial, model, config.reconstruction_canopy)
-        model_bounds = default_bounds(scene, area_m=area,
-                                      pitch_range_deg=config.pitch_range_deg)
+        scene, ground = planning_model_and_ground(forest, initial, model,
+                                                  config.reconstruction_canopy)
+        model_bounds = (bounds if model == "truth" else
+                        default_bounds(scene, area_m=area, pitch_range_deg=config.pitch_range_deg,
+                                       ground=ground))
         for method in config.methods:
             if method not in PLANNED_METHODS and model != config.models[0]:
                 continue  # baselines plan on nothing: once is enough
@@ -249,13 +251,21 @@ def run_once(config: StudyConfig, run: int, n_threads: int | None = 1,
 def planning_model(forest: Forest, initial: Sequence[Camera], model: str,
                    canopy: str = "slab") -> Scene:
     """The scene a planner plans on under ``model`` (see :data:`MODEL_KINDS`)."""
+    return planning_model_and_ground(forest, initial, model, canopy)[0]
+
+
+def planning_model_and_ground(forest: Forest, initial: Sequence[Camera], model: str,
+                              canopy: str = "slab") -> tuple[Scene, GroundModel | None]:
+    """:func:`planning_model` and the ground model the planner's altitude band follows on it
+    (None on the truth: its ground is its own lowest surface)."""
     if model == "truth":
-        return forest.scene
+        return forest.scene, None
     check_choice("model", model, MODEL_KINDS)
     reconstruction = reconstruct(forest.scene, initial)
     mesh = Scene.from_arrays(reconstruction.vertices_m, reconstruction.faces)
     ground = estimate_ground(reconstruction.vertices_m, reconstruction.faces)
-    return planning_scene(mesh, ground, CanopyModel() if canopy == "slab" else None).scene
+    scene = planning_scene(mesh, ground, CanopyModel() if canopy == "slab" else None).scene
+    return scene, ground
 
 
 def cumulative_detection(initial_pixels: np.ndarray, added_pixels: np.ndarray
