@@ -37,9 +37,9 @@ held over the 30 m area and 98 with 15 m of margin; ground-only J_v 69 and 99.""
 DEFAULT_SEARCH_VERTICES = 16384
 """Vertices the default search scores each candidate on. The error of a sampled sum shrinks
 with the sample's size, not the mesh's, so one size serves meshes of 40 thousand and 2 million
-vertices. On the 6 forests of benchmarks/plan_quality.py (sky table G = 32), 8192 reached
-99.5 % (J_v) and 98.8 % (J_d) of the exact search's fitness, 12288 100.0 % and 99.5 %, 16384
-100.3 % and 99.9 %."""
+vertices. On the 6 forests of benchmarks/plan_quality.py (with the former sky table, G = 32),
+8192 reached 99.5 % (J_v) and 98.8 % (J_d) of the exact search's fitness, 12288 100.0 % and
+99.5 %, 16384 100.3 % and 99.9 %."""
 
 DEFAULT_CLEARANCE_M = 5.0
 """Default safe band: from this far above the highest surface (canopy included) within
@@ -76,8 +76,10 @@ class PlannerConfig:
     table_grid: int = DEFAULT_TABLE_GRID
     """Direction bins per side of the depth table (G x G bins over the sphere per vertex,
     cast on demand, kept on the scene)."""
-    finalists: int = 4
-    """How many of the search's best distinct candidates are re-scored exactly."""
+    finalists: int = 8
+    """How many of the search's best distinct candidates are re-scored exactly. On 3 default
+    forests (20 views, the terrain-following band) 8 reached 0.991 of the exact search's J_v,
+    4 reached 0.989 for 15 % less CPU time."""
     search_vertices: int = DEFAULT_SEARCH_VERTICES
     """Unless ``exact``: the search scores candidates on a spatially stratified sample of this
     many vertices of the region of interest (its sum scaled up to the whole region), and

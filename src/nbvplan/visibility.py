@@ -3,6 +3,10 @@
 Vertex i is visible from camera C when it projects inside C's image (in front of the camera)
 and the segment from C's centre to the vertex, shortened by a small relative epsilon so that the
 vertex's own faces do not count, crosses no face of the mesh.
+
+The default search estimates visibility instead, from the scene's :class:`DepthTable`: per
+vertex and direction bin, the distance to the first face, which answers for a camera anywhere.
+Batches run on one pool of threads per process (:func:`shared_pool`).
 """
 
 from __future__ import annotations

@@ -69,7 +69,9 @@ def test_random_baselines_stay_in_their_bounds(small_forest):
     assert all(c.pitch_deg == -90 and c.position_m[2] == pytest.approx(25.0) for c in nadir)
     bounds = default_bounds(small_forest.scene)
     for c in random_views(bounds, 10, k, rng):
-        assert bounds.z_m[0] <= c.position_m[2] <= bounds.z_m[1]
+        # The default band follows the canopy: from its floor up to 20 m higher.
+        floor = bounds.altitude.floor.at(np.array([c.position_m[:2]]))[0]
+        assert floor <= c.position_m[2] <= floor + bounds.z_m[1]
         assert bounds.pitch_deg[0] <= c.pitch_deg <= bounds.pitch_deg[1]
 
 
