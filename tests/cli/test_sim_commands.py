@@ -112,7 +112,7 @@ def test_simulate_writes_results_summary_and_figures(tmp_path):
     (["--model", "truth,dream"], "--model"),
     (["--model", "reconstruction", "--canopy", "foam"], "--canopy"),
     (["--crowns", "palm"], "--crowns"),
-    (["--relief", "50"], "--relief"),
+    (["--relief", "500"], "--relief"),
     (["--detect-extent", "4,1"], "--detect-extent"),
     (["--detect-extent", "four"], "--detect-extent"),
     (["--camera", "phantom"], "--camera"),

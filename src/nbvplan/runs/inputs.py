@@ -191,6 +191,8 @@ class PlanningInputs:
     """Where the mesh frame lies (the cameras' frame), None where nothing says."""
     planning: PlanningScene | None = None
     """How ``scene`` was made from the mesh, when a scene model asked for more than the mesh."""
+    ground: GroundModel | None = None
+    """The ground model under the mesh, when the scene model has one (``--ground``)."""
 
     @property
     def placed(self) -> list[CameraRecord]:
@@ -219,4 +221,4 @@ def load_planning_inputs(mesh: Path, cameras: CameraSource,
         # The ground model and the planning scene made with it come from --ground.
         source = str(model.ground_file) if model.ground_file else f"--ground {model.ground}"
         raise InputError(source, error.field, error.message) from None
-    return PlanningInputs(planning.scene, camera_file, frame, planning)
+    return PlanningInputs(planning.scene, camera_file, frame, planning, ground)
