@@ -43,9 +43,13 @@ from nbvplan.scene import FaceLabel, Scene
 DEFAULT_MAX_AGL_M = 120.0
 """The default band never puts a camera more than this far above the ground beneath it: the
 limit most countries set for drones (EU open category, UK, 400 ft in the US)."""
-DEFAULT_CLEARANCE_RADIUS_M = 5.0
+DEFAULT_CLEARANCE_RADIUS_M = 15.0
 """The default band's floor: the highest surface within this horizontal distance of the
-camera, plus the clearance."""
+camera, plus the clearance. 15 m keeps a default view above the crowns around any gap
+narrower than 30 m (and off the trees by more than GNSS error and wind can take it), while it
+still follows hills; with 5 m the search flew views down into the simulator's gaps, 5 m over
+the ground, and 5 views found 99.9 of 100 hidden people there (18 forests, commit 0d97156):
+a result of flying among the trunks, not of choosing views, and not a default to fly."""
 SURFACE_CELL_M = 0.5
 """Cell of the height grids, metres (coarser for areas over 1 km across)."""
 MAX_GRID_SIDE = 2048

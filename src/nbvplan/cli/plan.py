@@ -14,6 +14,7 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
+from nbvplan import altitude
 from nbvplan.checks import check_integer
 from nbvplan.cli.app import app
 from nbvplan.cli.common import (
@@ -61,6 +62,7 @@ PLAN_OPTION_NAMES = {"x_m": "--area", "y_m": "--area", "z_m": "--z-range",
                      "p_view": "--p-view"}
 """Configuration fields whose option is not named after the field (see option_name)."""
 _MAX_AGL = f"{PLAN_DEFAULTS.max_agl_m:g}"
+_RADIUS = altitude.DEFAULT_CLEARANCE_RADIUS_M
 
 
 class _ProgressListener(PlanListener):
@@ -116,12 +118,12 @@ def plan(
     agl_range: Annotated[str | None, typer.Option(
         "--agl-range", help="MIN,MAX: camera height above the ground beneath it, metres (the "
         "mesh's lowest surface, or the --ground model). Default: terrain-following and safe, "
-        "from --clearance above the highest surface (canopy included) within 5 m of the "
-        f"camera up to 20 m higher, never more than --max-agl ({_MAX_AGL} m) above the "
-        "ground.")] = None,
+        "from --clearance above the highest surface (canopy included) within "
+        f"{_RADIUS:g} m of the camera up to 20 m higher, never more than --max-agl "
+        f"({_MAX_AGL} m) above the ground.")] = None,
     clearance: Annotated[float, typer.Option(
         "--clearance", help="Metres the default band starts above the highest surface within "
-        "5 m of the camera.")] = PLAN_DEFAULTS.clearance_m,
+        f"{_RADIUS:g} m of the camera.")] = PLAN_DEFAULTS.clearance_m,
     max_agl: Annotated[float, typer.Option(
         "--max-agl", help="Above-ground limit, metres: no default view flies higher above the "
         "ground beneath it, and --agl-range may not reach above it.")

@@ -67,10 +67,11 @@ class PlanOptions:
     agl_range_m: tuple[float, float] | None = None
     """Camera height above the ground beneath it (the mesh's lowest surface, or the ground
     model); None: ``z_range_m`` or the default band, terrain-following: from ``clearance_m``
-    above the highest surface within 5 m of the camera, 20 m high."""
+    above the highest surface within ``DEFAULT_CLEARANCE_RADIUS_M`` (15 m) of the camera,
+    20 m high."""
     clearance_m: float = DEFAULT_CLEARANCE_M
     """How far the default band starts above the highest surface (canopy included) within
-    5 m of the camera, metres."""
+    ``DEFAULT_CLEARANCE_RADIUS_M`` of the camera, metres."""
     max_agl_m: float = DEFAULT_MAX_AGL_M
     """No default view flies higher than this above the ground beneath it, and
     ``agl_range_m`` may not reach above it, metres (the drone limit of most countries)."""
