@@ -77,9 +77,14 @@ class PlannerConfig:
     """Direction bins per side of the depth table (G x G bins over the sphere per vertex,
     cast on demand, kept on the scene)."""
     finalists: int = 8
-    """How many of the search's best distinct candidates are re-scored exactly. On 3 default
-    forests (20 views, the terrain-following band) 8 reached 0.991 of the exact search's J_v,
-    4 reached 0.989 for 15 % less CPU time."""
+    """How many of the search's best distinct candidates are re-scored by rays to the sample
+    (no bin error; cheap: the sample is small) ..."""
+    exact_finalists: int = 3
+    """... and how many of those, the best, on every vertex of the region (the exact fitness);
+    the best of these is placed. On 3 default forests (20 views, terrain-following band) this
+    reached 0.990 of the exact search's J_v, re-scoring all 8 exactly 0.991, for a third of
+    the exact rays: on the 200k-face forest the low oblique views of the band see 100 000
+    vertices each, and their exact scores had been half the plan's time."""
     search_vertices: int = DEFAULT_SEARCH_VERTICES
     """Unless ``exact``: the search scores candidates on a spatially stratified sample of this
     many vertices of the region of interest (its sum scaled up to the whole region), and
@@ -89,7 +94,8 @@ class PlannerConfig:
         check_choice("fitness", self.fitness, FITNESS_KINDS)
         check_number("segment_epsilon", self.segment_epsilon, 0.0, 0.1, low_open=True,
                      high_open=True)
-        for name, low, high in (("finalists", 1, 10_000), ("table_grid", 2, 256),
+        for name, low, high in (("finalists", 1, 10_000), ("exact_finalists", 1, 10_000),
+                                ("table_grid", 2, 256),
                                 ("search_vertices", 0, 1 << 40)):
             check_integer(name, getattr(self, name), low, high)
         if self.n_threads is not None:
@@ -315,6 +321,24 @@ class _SampledScorer:
 
     search = "table"
 
+    @property
+    def sampled(self) -> bool:
+        """Whether the sample is smaller than the region of interest (else rays to the sample
+        are the exact score itself)."""
+        return len(self.sample) < self.state.visibility.n_points
+
+    def ray_scores(self, cameras: Sequence[Camera]) -> np.ndarray:
+        """(P,) fitness of cameras with their visibility of the sample ray-cast exactly (the
+        gain scaled up to the region as in :meth:`scores`)."""
+        coverage, kind = self.state.coverage, self.state.config.fitness
+        baseline = coverage.baseline(kind)
+
+        def score(camera: Camera) -> float:
+            return coverage.fitness(kind, camera, self.sample[self.visibility.visible(camera)])
+
+        raw = np.array(self.visibility.map_threads(cameras, score))
+        return baseline + self.scale * (raw - baseline)
+
     def scores(self, genes: np.ndarray, bounds: SearchBounds,
                intrinsics: Intrinsics) -> np.ndarray:
         """(P,) estimated fitness of the poses ``genes`` ((P, 5): x, y, altitude, pitch,
@@ -392,15 +416,22 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
                 result = evolve(estimated_objective, bounds, config.evolution, rng, report,
                                 keep=config.finalists)
                 finalists = np.array([g for g, _ in result.finalists])
+                cameras = cameras_of(finalists, intrinsics, bounds)
+                evaluations = result.n_evaluations
+                if len(cameras) > config.exact_finalists and scorer.sampled:
+                    evaluations += len(cameras)
+                    # Rays to the sample first (no bin error), then the best on every vertex.
+                    order = np.argsort(-scorer.ray_scores(cameras), kind="stable")
+                    keep = np.sort(order[:config.exact_finalists])
+                    finalists = finalists[keep]
+                    cameras = [cameras[i] for i in keep]
                 # Exact fitness and visibility together: the winner's is placed as it is.
                 scored = state.visibility.map_visible(
-                    cameras_of(finalists, intrinsics, bounds),
-                    lambda camera, visible: (state.fitness(camera, visible), visible))
+                    cameras, lambda camera, visible: (state.fitness(camera, visible), visible))
                 best = int(np.argmax([value for value, _ in scored]))
                 genes, (fitness, seen) = tuple(finalists[best]), scored[best]
                 fitness = float(fitness)
-                result = dataclasses.replace(result,
-                                             n_evaluations=result.n_evaluations + len(scored))
+                result = dataclasses.replace(result, n_evaluations=evaluations + len(scored))
         name = f"nbv_{step:02d}" if view_names is None else view_names[step - first_step]
         position = bounds.positions_m(np.asarray(genes))[0]
         camera = Camera(position, genes[3], genes[4], intrinsics, name=name)
