@@ -56,9 +56,13 @@ def main() -> None:
 
     intrinsics = default_intrinsics()
     rng = np.random.default_rng(args.seed + 1)
-    bounds = default_bounds(scene)
+    # Cameras 5 to 25 m above the canopy's top (the planner's former default band), so these
+    # figures stay comparable from version to version.
+    top = float(scene.bounds_m[1, 2])
+    bounds = default_bounds(scene, z_range_m=(top + 5.0, top + 25.0))
     genes = bounds.repair(bounds.sample(50, rng))
-    cameras = [Camera(g[:3], g[3], g[4], intrinsics) for g in genes]
+    cameras = [Camera(p, g[3], g[4], intrinsics)
+               for p, g in zip(bounds.positions_m(genes), genes, strict=True)]
     vis = VertexVisibility(scene, n_threads=1)
 
     # Per-camera cost, and the bare Embree call on the same rays; BLAS pinned to one thread as

@@ -132,3 +132,18 @@ def test_plan_command_flies_the_agl_range_over_a_ramp(tmp_path):
                         (["--max-agl", "0"], "--max-agl")):
         result = run("plan", mesh, "--cameras", cams, "--out", tmp_path / "bad", *bad)
         assert result.exit_code == 2 and option in result.output, result.output
+
+
+def test_default_views_pass_the_flight_checks_of_export(toy_scene, nadir_grid, intrinsics):
+    from nbvplan.flight import plan_route
+
+    plan = plan_views(toy_scene, nadir_grid, intrinsics, 4, default_bounds(toy_scene),
+                      np.random.default_rng(3),
+                      PlannerConfig(evolution=EvolutionConfig(population=16, generations=3)))
+    positions = np.array([v.camera.position_m for v in plan.views])
+    # Take off from open ground at the forest's edge, with export's default checks.
+    route = plan_route([v.camera.name for v in plan.views], positions,
+                       np.array([v.fitness for v in plan.views]), np.random.default_rng(0),
+                       home_w=(10.0, 0.5, 0.0), scene=toy_scene)
+    assert not route.unresolved and not route.dropped, route.findings
+    assert np.all(route.lifts_m == 0.0)  # every view is clear as planned
