@@ -122,6 +122,8 @@ def test_bad_camera_files_exit_2_with_one_line(inputs, tmp_path, case):
     (["--z-range", "nan,3"], "--z-range"),
     (["--pitch-range", "-100,0"], "pitch-range"),
     (["--population", "1"], "--population"),
+    (["--search-vertices", "-1"], "--search-vertices"),
+    (["--clearance", "-2"], "--clearance"),
 ])
 def test_bad_options_exit_2(inputs, tmp_path, args, needle):
     mesh, cams = inputs

@@ -125,6 +125,10 @@ def plan(
     canopy: CanopyOption = Canopy[PLAN_DEFAULTS.model.canopy],
     threads: ThreadsOption = None,
     exact: ExactOption = False,
+    search_vertices: Annotated[int, typer.Option(
+        "--search-vertices", help="Vertices the default search scores candidates on; 0 = "
+        "every vertex (about 1.6x slower on the default forest, nearer --exact where large "
+        "dense crowns make the sample noisy).")] = PLAN_DEFAULTS.search_vertices,
     resume: ResumeOption = False,
     seed: Annotated[int, typer.Option("--seed", help="Random seed; the same seed gives the "
                                                      "same plan.")] = PLAN_DEFAULTS.seed,
@@ -146,7 +150,7 @@ def plan(
             max_agl_m=max_agl,
             pitch_range_deg=parse_numbers(pitch_range, 2, "--pitch-range"), roi=roi.value,
             model=scene_model(ground, canopy), evolution=evolution, exact=exact,
-            n_threads=threads, seed=seed)
+            search_vertices=search_vertices, n_threads=threads, seed=seed)
     source = camera_source(cameras, camera_model, origin)
     with LazyProgress() as progress, warnings_as_lines():
         run = run_plan(mesh, source, options, out, resume,

@@ -25,6 +25,7 @@ from nbvplan.planner import (
     DEFAULT_AREA_MARGIN_M,
     DEFAULT_CLEARANCE_M,
     DEFAULT_PITCH_RANGE_DEG,
+    DEFAULT_SEARCH_VERTICES,
     ROI_KINDS,
     Plan,
     PlannedView,
@@ -76,6 +77,9 @@ class PlanOptions:
     """The evolutionary search's settings."""
     exact: bool = False
     """Score every candidate exactly (the reference path)."""
+    search_vertices: int = DEFAULT_SEARCH_VERTICES
+    """Vertices the default search scores candidates on (0: every vertex of the region, from
+    the depth table; slower, nearer the exact search on large dense crowns)."""
     n_threads: int | None = None
     """Threads; None = every core. Never changes the plan."""
     seed: int = 0
@@ -86,6 +90,7 @@ class PlanOptions:
         check_integer("seed", self.seed, 0)
         check_choice("fitness", self.fitness, FITNESS_KINDS)
         check_choice("roi", self.roi, ROI_KINDS)
+        check_integer("search_vertices", self.search_vertices, 0, 1 << 40)
         check_number("margin_m", self.margin_m, 0.0, MAX_MARGIN_M)
         check_number("clearance_m", self.clearance_m, 0.0, 1000.0)
         check_number("max_agl_m", self.max_agl_m, 0.0, 10_000.0, low_open=True)
@@ -105,7 +110,7 @@ class PlanOptions:
 
     def planner_config(self) -> PlannerConfig:
         return PlannerConfig(fitness=self.fitness, n_threads=self.n_threads, exact=self.exact,
-                             evolution=self.evolution)
+                             evolution=self.evolution, search_vertices=self.search_vertices)
 
     def fingerprint_options(self) -> dict:
         """The options that change the plan, as JSON types (threads do not)."""
@@ -116,7 +121,8 @@ class PlanOptions:
                 "pitch_range": self.pitch_range_deg,
                 "population": self.evolution.population,
                 "generations": self.evolution.generations, "roi": self.roi,
-                "exact": self.exact, "seed": self.seed, **self.model.fingerprint_options()}
+                "exact": self.exact, "search_vertices": self.search_vertices, "seed": self.seed,
+                **self.model.fingerprint_options()}
 
 
 class PlanListener:
