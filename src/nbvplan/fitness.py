@@ -11,6 +11,11 @@ Geometry fitness (D-optimal)  J_d(C) = sum_i log det(I_i + w_i(C) A_Ci^T A_Ci + 
   ``eps`` (in px^2/m^2) is our one deviation. With the default eps = 1 an unseen vertex
   contributes log det(Id) = 0.
 
+Lost-person prior (:mod:`nbvplan.prior`): with per-vertex weights w_i (mean 1 over the
+region), each vertex's term counts w_i times: J_v = sum_i w_i alpha_i w_i(C) and
+J_d = sum_i w_i log det(...). :class:`CoverageState` is the one place that applies them, for
+the exact scores, the depth-table kernels and every re-scoring alike.
+
 Both states are updated in place when a view is placed, never recomputed from all cameras.
 """
 
@@ -113,14 +118,27 @@ class CoverageState:
     ----------
     points_w : (N, 3) float, metres: the vertices the fitness is summed over
     weights, prior : the fitness parameters
+    vertex_weight : (N,) float >= 0, optional: the lost-person prior's weight w_i of each
+        vertex (:func:`nbvplan.prior.vertex_weights`), multiplying its J_v and J_d terms;
+        None: every vertex weighs 1
     """
 
     def __init__(self, points_w: np.ndarray, weights: VisibilityWeights | None = None,
-                 prior: GeometryPrior | None = None):
+                 prior: GeometryPrior | None = None, vertex_weight: np.ndarray | None = None):
         self.points_w = np.asarray(points_w, dtype=np.float64)
         self.weights = weights or VisibilityWeights()
         self.prior = prior or GeometryPrior()
         n = len(self.points_w)
+        self.vertex_weight = None
+        """(N,) float64 w_i, or None (all 1: the sums are then taken without it, as before)."""
+        if vertex_weight is not None:
+            vertex_weight = np.asarray(vertex_weight, dtype=np.float64)
+            if vertex_weight.shape != (n,) or not np.isfinite(vertex_weight).all() \
+                    or (vertex_weight < 0).any():
+                raise InputError("", "vertex_weight", f"must be {n} finite weights >= 0")
+            self.vertex_weight = vertex_weight
+        # The kernels always multiply; by 1.0 (exact) without a prior.
+        self._kernel_weight = (np.ones(n) if vertex_weight is None else self.vertex_weight)
         self.view_counts = np.zeros(n, dtype=np.int64)
         """(N,) int64: m_i."""
         self.information = np.zeros((n, 6), dtype=np.float64)
@@ -129,7 +147,8 @@ class CoverageState:
         """(N,) float64: alpha(m_i), kept current."""
         self.log_det = np.zeros(n, dtype=np.float64) + 3.0 * math.log(self.prior.eps)
         """(N,) float64: log det(I_i + eps Id), kept current."""
-        self.total_log_det = float(self.log_det.sum())
+        self.total_log_det = self._weighted_sum(self.log_det)
+        """sum_i w_i log det(I_i + eps Id): J_d of the placed views."""
         self._workspace: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def add_view(self, camera: Camera, visible: np.ndarray) -> None:
@@ -139,8 +158,19 @@ class CoverageState:
         self.alpha[visible] = self.weights.alpha(self.view_counts[visible])
         self.information[visible] += information_terms(camera, self.points_w[visible])
         new_log_det = log_det_packed(self.information[visible], self.prior.eps)
-        self.total_log_det += float((new_log_det - self.log_det[visible]).sum())
+        self.total_log_det += self._weighted_sum(new_log_det - self.log_det[visible], visible)
         self.log_det[visible] = new_log_det
+
+    def _weighted_sum(self, terms: np.ndarray, index: np.ndarray | None = None,
+                      weights: np.ndarray | None = None) -> float:
+        """sum_k w_index[k] terms[k] (times ``weights[k]``, visibility probabilities, where
+        given): the one place the prior weights a sum. ``index`` None: all vertices."""
+        if self.vertex_weight is not None:
+            prior = self.vertex_weight if index is None else self.vertex_weight[index]
+            weights = prior if weights is None else prior * weights
+        if weights is None:
+            return float(terms.sum())
+        return float(terms @ weights)
 
     def visibility_fitness(self, visible: np.ndarray, weights: np.ndarray | None = None
                            ) -> float:
@@ -149,9 +179,7 @@ class CoverageState:
         ``weights`` ((V,) in [0, 1]) are visibility probabilities where visibility is only
         estimated (the depth table); None means every listed vertex is seen.
         """
-        if weights is None:
-            return float(self.alpha[visible].sum())
-        return float(self.alpha[visible] @ weights)
+        return self._weighted_sum(self.alpha[visible], visible, weights)
 
     def geometry_fitness(self, camera: Camera, visible: np.ndarray,
                          weights: np.ndarray | None = None) -> float:
@@ -164,9 +192,7 @@ class CoverageState:
         gained = log_det_packed(self.information[visible]
                                 + information_terms(camera, self.points_w[visible]),
                                 self.prior.eps) - self.log_det[visible]
-        if weights is None:
-            return self.total_log_det + float(gained.sum())
-        return self.total_log_det + float(gained @ weights)
+        return self.total_log_det + self._weighted_sum(gained, visible, weights)
 
     def table_fitness(self, kind: str, camera: Camera, visibility, table,
                       state_index: np.ndarray | None = None) -> float:
@@ -247,8 +273,8 @@ class CoverageState:
         out = np.zeros(len(centres))
 
         n_rows = len(table_rows)
-        arguments = (self.alpha, self.information, self.log_det, intrinsics.focal_px,
-                     self.prior.eps)
+        arguments = (self.alpha, self._kernel_weight, self.information, self.log_det,
+                     intrinsics.focal_px, self.prior.eps)
 
         def score(item):
             index, part = item

@@ -36,8 +36,8 @@ _REQUESTED = 1
 @njit(cache=True, nogil=True, fastmath=False)
 def table_fitness_batch(points, subset_index, table_rows, cell_start, cell_stop, cell_centres,
                         cell_radii, centres, normals, rotations, min_depth, codes, depth_of_code,
-                        grid, kind, alpha, information, log_det, focal, eps, out, requests,
-                        n_requests, pending, n_pending):  # pragma: no cover
+                        grid, kind, alpha, weight, information, log_det, focal, eps, out,
+                        requests, n_requests, pending, n_pending):  # pragma: no cover
     """Estimated J_v or J_d gain of P candidate cameras from the depth table, into ``out`` (P,).
 
     Parameters
@@ -56,7 +56,9 @@ def table_fitness_batch(points, subset_index, table_rows, cell_start, cell_stop,
     depth_of_code : (256,) float64 metres each code stands for (visibility.DEPTH_OF_CODE)
     grid : G
     kind : VISIBILITY or GEOMETRY
-    alpha : (S,) J_v weights; information : (S, 6) packed I_i; log_det : (S,) log det(I_i + eps)
+    alpha : (S,) J_v weights alpha(m_i); weight : (S,) prior weights w_i, multiplying each
+        vertex's J_v or J_d term (ones without a prior); information : (S, 6) packed I_i;
+        log_det : (S,) log det(I_i + eps)
     focal : focal length in pixels; eps : J_d prior
     out : (P,) float64, written: the J_v sum or the J_d gain over the placed views, of the
         vertices whose bins are cast
@@ -77,14 +79,15 @@ def table_fitness_batch(points, subset_index, table_rows, cell_start, cell_stop,
     for p in range(centres.shape[0]):
         out[p] = _one_camera(p, points, subset_index, table_rows, cell_start, cell_stop,
                              cell_centres, cell_radii, centres[p], normals[p], rotations[p],
-                             min_depth, codes, depth_of_code, grid, kind, alpha, information,
-                             log_det, focal, eps, requests, n_requests, pending, n_pending)
+                             min_depth, codes, depth_of_code, grid, kind, alpha, weight,
+                             information, log_det, focal, eps, requests, n_requests, pending,
+                             n_pending)
 
 
 @njit(cache=True, nogil=True, fastmath=False)
 def table_fitness_pending(points, subset_index, table_rows, centres, rotations, codes,
-                          depth_of_code, grid, kind, alpha, information, log_det, focal, eps,
-                          pending, n_pending, out):  # pragma: no cover
+                          depth_of_code, grid, kind, alpha, weight, information, log_det,
+                          focal, eps, pending, n_pending, out):  # pragma: no cover
     """Add the pending vertices of :func:`table_fitness_batch` to ``out``, their bins now cast
     (arguments as there)."""
     for q in range(n_pending[0]):
@@ -96,7 +99,7 @@ def table_fitness_pending(points, subset_index, table_rows, centres, rotations, 
         code = codes[_bin(ox, oy, oz, grid), table_rows[row]]
         if ox * ox + oy * oy + oz * oz < depth_of_code[code] ** 2:
             out[p] += _gain(kind, subset_index[row], ox, oy, oz, rotations[p], alpha,
-                            information, log_det, focal, eps)
+                            weight, information, log_det, focal, eps)
 
 
 @njit(cache=True, nogil=True, fastmath=False, inline="always")
@@ -117,11 +120,12 @@ def _bin(ox, oy, oz, g):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True, fastmath=False, inline="always")
-def _gain(kind, index, ox, oy, oz, rotation, alpha, information, log_det, focal,
+def _gain(kind, index, ox, oy, oz, rotation, alpha, weight, information, log_det, focal,
           eps):  # pragma: no cover
-    """J_v weight or J_d log-det gain of one visible vertex (see fitness.information_terms)."""
+    """J_v weight or J_d log-det gain of one visible vertex (see fitness.information_terms),
+    times its prior weight."""
     if kind == VISIBILITY:
-        return alpha[index]
+        return weight[index] * alpha[index]
     r0x, r0y, r0z = rotation[0, 0], rotation[0, 1], rotation[0, 2]
     r1x, r1y, r1z = rotation[1, 0], rotation[1, 1], rotation[1, 2]
     r2x, r2y, r2z = rotation[2, 0], rotation[2, 1], rotation[2, 2]
@@ -141,14 +145,14 @@ def _gain(kind, index, ox, oy, oz, rotation, alpha, information, log_det, focal,
     yz = information[index, 4] + s2 * (uy * uz + vy * vz)
     zz = information[index, 5] + s2 * (uz * uz + vz * vz) + eps
     det = xx * (yy * zz - yz * yz) - xy * (xy * zz - yz * xz) + xz * (xy * yz - yy * xz)
-    return math.log(max(det, 2.2250738585072014e-308)) - log_det[index]
+    return weight[index] * (math.log(max(det, 2.2250738585072014e-308)) - log_det[index])
 
 
 @njit(cache=True, nogil=True, fastmath=False)
 def _one_camera(p, points, subset_index, table_rows, cell_start, cell_stop, cell_centres,
                 cell_radii, centre, normals, rotation, min_depth, codes, depth_of_code, grid,
-                kind, alpha, information, log_det, focal, eps, requests, n_requests, pending,
-                n_pending):  # pragma: no cover
+                kind, alpha, weight, information, log_det, focal, eps, requests, n_requests,
+                pending, n_pending):  # pragma: no cover
     lengths = np.empty(5)
     for j in range(5):
         lengths[j] = math.sqrt(normals[j, 0] ** 2 + normals[j, 1] ** 2 + normals[j, 2] ** 2)
@@ -200,7 +204,7 @@ def _one_camera(p, points, subset_index, table_rows, cell_start, cell_stop, cell
                 n_pending[0] += 1
                 continue
             if ox * ox + oy * oy + oz * oz < depth_of_code[code] ** 2:
-                total += _gain(kind, subset_index[row], ox, oy, oz, rotation, alpha,
+                total += _gain(kind, subset_index[row], ox, oy, oz, rotation, alpha, weight,
                                information, log_det, focal, eps)
     return total
 
@@ -218,8 +222,9 @@ def warm_up() -> None:
         out = np.zeros(1)
         table_fitness_batch(points, index, index, index, index + 1, points.copy(), np.ones(1),
                             centres, normals, rotations, 1e-3, codes, depth_of_code, 2, kind,
-                            np.ones(1), np.zeros((1, 6)), np.zeros(1), 100.0, 1.0, out,
+                            np.ones(1), np.ones(1), np.zeros((1, 6)), np.zeros(1), 100.0, 1.0,
+                            out,
                             pairs.copy(), count.copy(), pairs, count)
         table_fitness_pending(points, index, index, centres, rotations, codes, depth_of_code,
-                              2, kind, np.ones(1), np.zeros((1, 6)), np.zeros(1), 100.0, 1.0,
-                              pairs, count, out)
+                              2, kind, np.ones(1), np.ones(1), np.zeros((1, 6)), np.zeros(1),
+                              100.0, 1.0, pairs, count, out)

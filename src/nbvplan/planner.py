@@ -20,6 +20,7 @@ from nbvplan.errors import InputError
 from nbvplan.fitness import FITNESS_KINDS, CoverageState, GeometryPrior, VisibilityWeights
 from nbvplan.ground import GroundModel
 from nbvplan.optimize import EvolutionConfig, GenerationStats, SearchBounds, evolve
+from nbvplan.prior import vertex_weights
 from nbvplan.scene import DEFAULT_SEGMENT_EPSILON, FaceLabel, Scene
 from nbvplan.visibility import DEFAULT_TABLE_GRID, VertexVisibility, single_threaded_blas
 
@@ -234,14 +235,27 @@ def stratified_sample(visibility: VertexVisibility, size: int) -> np.ndarray:
 
 
 class _GreedyState:
-    """The shared part of both planners: visibility of the ROI, the coverage state, the views."""
+    """The shared part of both planners: visibility of the ROI, the coverage state, the views.
+
+    ``prior``: (V,) lost-person prior density per scene vertex (None: none); the region's
+    vertices get its weights (:func:`nbvplan.prior.vertex_weights`), which the coverage state
+    applies to every score.
+    """
 
     def __init__(self, scene: Scene, initial: Sequence[Camera], config: PlannerConfig,
-                 roi: str):
+                 roi: str, prior: np.ndarray | None = None):
         self.config = config
         self.visibility = VertexVisibility(scene, roi_vertex_ids(scene, roi),
                                            config.segment_epsilon, config.n_threads)
-        self.coverage = CoverageState(self.visibility.points_w, config.weights, config.prior)
+        weight = None
+        if prior is not None:
+            prior = np.asarray(prior, dtype=np.float64)
+            if prior.shape != (scene.n_vertices,):
+                raise InputError("", "prior", f"needs one density per scene vertex "
+                                 f"({scene.n_vertices}), got shape {prior.shape}")
+            weight = vertex_weights(prior[self.visibility.vertex_ids])
+        self.coverage = CoverageState(self.visibility.points_w, config.weights, config.prior,
+                                      weight)
         self.initial = tuple(initial)
         for camera, seen in zip(self.initial, self.visibility.visible_batch(self.initial),
                                 strict=True):
@@ -364,7 +378,7 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
                on_view: Callable[[PlannedView], None] | None = None,
                on_generation: Callable[[int, GenerationStats], None] | None = None,
                first_step: int = 1, view_names: Sequence[str] | None = None,
-               done: Sequence[PlannedView] = ()) -> Plan:
+               done: Sequence[PlannedView] = (), prior: np.ndarray | None = None) -> Plan:
     """Plan ``n_views`` next best views greedily with the evolutionary search.
 
     Parameters
@@ -383,10 +397,13 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
     done : the first views of this very plan, from a checkpoint of an interrupted run: they
         are placed again as they were and planning goes on after them. With ``rng`` in the
         state it had after the last of them, the plan equals the uninterrupted one.
+    prior : (V,) float >= 0, optional: the lost-person prior's density at each of the
+        scene's vertices (:mod:`nbvplan.prior`); each region vertex's J_v and J_d term is
+        weighted by it, scaled to mean 1 over the region
     """
     _check_views(n_views)
     config = config or PlannerConfig()
-    state = _GreedyState(scene, initial, config, roi)
+    state = _GreedyState(scene, initial, config, roi, prior)
     scorer = None if config.exact else _SampledScorer(state)
 
     def exact_objective(genes: np.ndarray) -> np.ndarray:
@@ -449,19 +466,20 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
 def select_views(scene: Scene, initial: Sequence[Camera], candidates: Sequence[Camera],
                  n_views: int, config: PlannerConfig | None = None, roi: str = "all",
                  on_view: Callable[[PlannedView], None] | None = None,
-                 done: Sequence[PlannedView] = ()) -> Plan:
+                 done: Sequence[PlannedView] = (), prior: np.ndarray | None = None) -> Plan:
     """Pick ``n_views`` of ``candidates`` greedily by brute force (each at most once).
 
     A candidate's visibility does not change from step to step, so it is computed once; only
     the fitness is re-scored against the updated state. Fewer views are returned when the
     candidates run out. ``done``: the first picks of this selection, from a checkpoint (their
-    ``candidate_index`` says which candidate); the selection goes on after them.
+    ``candidate_index`` says which candidate); the selection goes on after them. ``prior``:
+    the lost-person prior per scene vertex, as for :func:`plan_views`.
     """
     _check_views(n_views)
     if not candidates:
         raise InputError("", "candidates", "no candidate cameras given")
     config = config or PlannerConfig()
-    state = _GreedyState(scene, initial, config, roi)
+    state = _GreedyState(scene, initial, config, roi, prior)
     candidates = list(candidates)
     seen = state.visibility.visible_batch(candidates)
     remaining = list(range(len(candidates)))

@@ -283,6 +283,26 @@ def scene_model(ground: str, canopy: Canopy) -> SceneModel:
         return SceneModel(ground=ground, canopy=canopy.value)
 
 
+def prior_options(prior: str | None, rings: str | None):
+    """The lost-person prior of --prior and --prior-rings."""
+    from nbvplan.runs.prior import PriorOptions
+
+    with option_errors():
+        return PriorOptions(prior=prior, prior_rings_m=parse_numbers(rings, 4, "--prior-rings"))
+
+
+PriorOption = Annotated[str | None, typer.Option(
+    "--prior", help="Lost-person prior that weights each vertex's fitness term, so the first "
+    "views look where the person most likely is: ipp:LAT,LON (WGS84; distance rings about the "
+    "initial planning point, see --prior-rings) or a probability raster (GeoTIFF, any CRS; "
+    "nodata counts 0). Needs the mesh frame's geography (--origin or --crs).")]
+PriorRingsOption = Annotated[str | None, typer.Option(
+    "--prior-rings", help="R25,R50,R75,R95: metres from the IPP within which 25, 50, 75 and "
+    "95 % of lost persons of the subject's category are found (lost-person behaviour "
+    "statistics, e.g. Koester's ISRID tables); 25 % of the prior in each ring, the last 5 % "
+    "out to 2 x R95.")]
+
+
 PresetOption = Annotated[str | None, typer.Option(
     "--camera", help="The drone camera, a preset (nbvplan cameras presets lists them, e.g. "
     "m30t-thermal): the camera of the planned photos, and of sources without intrinsics "

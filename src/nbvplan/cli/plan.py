@@ -33,6 +33,8 @@ from nbvplan.cli.common import (
     OutFolderOption,
     PlacedCamerasOption,
     PresetOption,
+    PriorOption,
+    PriorRingsOption,
     PViewOption,
     ResumeOption,
     Roi,
@@ -44,6 +46,7 @@ from nbvplan.cli.common import (
     option_errors,
     out_console,
     parse_numbers,
+    prior_options,
     scene_model,
     summary_table,
     warnings_as_lines,
@@ -101,6 +104,8 @@ def plan(
     segments: SegmentsOption = None,
     cell: CellOption = PLAN_DEFAULTS.ground_cells.cell_m,
     p_view: PViewOption = PLAN_DEFAULTS.ground_cells.p_view,
+    prior: PriorOption = PLAN_DEFAULTS.prior.prior,
+    prior_rings: PriorRingsOption = None,
     views: Annotated[int, typer.Option("--views", help="How many next best views to "
                                                        "plan.")] = PLAN_DEFAULTS.views,
     fitness: Annotated[Fitness, typer.Option(
@@ -168,7 +173,8 @@ def plan(
             pitch_range_deg=parse_numbers(pitch_range, 2, "--pitch-range"), roi=roi.value,
             model=scene_model(ground, canopy), evolution=evolution, exact=exact,
             search_vertices=search_vertices, n_threads=threads, seed=seed, segments=segments,
-            camera=camera, ground_cells=GroundOptions(cell_m=cell, p_view=p_view))
+            camera=camera, ground_cells=GroundOptions(cell_m=cell, p_view=p_view),
+            prior=prior_options(prior, prior_rings))
     source = camera_source(cameras, camera_model, origin, crs, offset, camera)
     with LazyProgress() as progress, warnings_as_lines():
         run = run_plan(mesh, source, options, out, resume,
@@ -200,6 +206,8 @@ def select(
     segments: SegmentsOption = None,
     cell: CellOption = SELECT_DEFAULTS.ground_cells.cell_m,
     p_view: PViewOption = SELECT_DEFAULTS.ground_cells.p_view,
+    prior: PriorOption = SELECT_DEFAULTS.prior.prior,
+    prior_rings: PriorRingsOption = None,
     views: Annotated[int, typer.Option("--views", help="How many candidates to pick.")
                      ] = SELECT_DEFAULTS.views,
     fitness: Annotated[Fitness, typer.Option("--fitness", help="visibility = J_v, geometry "
@@ -226,7 +234,8 @@ def select(
         options = SelectOptions(views=views, fitness=fitness.value, roi=roi.value,
                                 model=scene_model(ground, canopy), n_threads=threads,
                                 segments=segments,
-                                ground_cells=GroundOptions(cell_m=cell, p_view=p_view))
+                                ground_cells=GroundOptions(cell_m=cell, p_view=p_view),
+                                prior=prior_options(prior, prior_rings))
     placed = camera_source(cameras, camera_model, origin, crs, offset, camera)
     pool = camera_source(candidates, camera_model, origin, crs, offset, camera)
     with LazyProgress() as progress, warnings_as_lines():

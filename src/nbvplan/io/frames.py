@@ -209,6 +209,15 @@ class MeshFrame:
         x, y = _transform(_map_transformer(self.map_crs), lon, lat, forward=True)
         return np.column_stack([x, y])
 
+    def xy_in_crs(self, points_m, crs_text: str) -> np.ndarray:
+        """(N, 3) mesh-frame points -> (N, 2) their (x, y) in any horizontal CRS (a raster's:
+        projected, or geographic as longitude, latitude), through WGS84 and PROJ's best
+        transformation (refused where that is a ballpark). Heights are ignored."""
+        points = _points(points_m)
+        lat, lon, _ = self.geodetic_from_local(points)
+        x, y = _transform(_map_transformer(crs_text), lon, lat, forward=True)
+        return np.column_stack([x, y])
+
     def lonlat_from_map(self, x_m, y_m) -> tuple[np.ndarray, np.ndarray]:
         """(N,) map coordinates (:attr:`map_crs`) -> (N,) WGS84 longitudes, latitudes."""
         x = np.atleast_1d(np.asarray(x_m, dtype=np.float64))

@@ -3,14 +3,15 @@
 ``plan.json`` is an ordinary camera file: the cameras that were already placed (as they came
 in), then the planned ones with ``role: planned``, ``step`` and ``fitness``, plus per-view numbers
 as extra keys (``n_seen``, ``n_newly_seen``, ``n_evaluations`` and the search ``history`` as
-[max, mean] per generation), so a plan can be fed back to plan more views.
+[max, mean] per generation, and ``prior``: the lost-person prior the plan weighted its fitness
+by, when it had one), so a plan can be fed back to plan more views.
 """
 
 from __future__ import annotations
 
 import csv
 import io
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from nbvplan.camera import Intrinsics
@@ -21,10 +22,13 @@ from nbvplan.optimize import GenerationStats
 from nbvplan.planner import Plan, PlannedView
 
 
-def planned_record(view: PlannedView) -> CameraRecord:
-    """The camera-file record of one planned view."""
+def planned_record(view: PlannedView, prior: Mapping | None = None) -> CameraRecord:
+    """The camera-file record of one planned view (``prior``: what the plan's lost-person prior
+    was, JSON types)."""
     extra = {"n_seen": view.n_seen, "n_newly_seen": view.n_newly_seen,
              "n_evaluations": view.n_evaluations}
+    if prior is not None:
+        extra["prior"] = dict(prior)
     if view.history:
         extra["history"] = [[g.max_fitness, g.mean_fitness] for g in view.history]
     return CameraRecord(camera=view.camera, role="planned", step=view.step,
@@ -49,16 +53,16 @@ def planned_view(record: CameraRecord, source: str = "") -> PlannedView:
 
 
 def plan_camera_file(views: Sequence[PlannedView], intrinsics: Intrinsics,
-                     placed: Sequence[CameraRecord], frame: MeshFrame | GeoOrigin | None = None
-                     ) -> CameraFile:
+                     placed: Sequence[CameraRecord], frame: MeshFrame | GeoOrigin | None = None,
+                     prior: Mapping | None = None) -> CameraFile:
     """The camera file of a plan: the cameras placed before it, kept as they were (roles,
     steps, extra keys), then its planned views (all of them, or the first few of an
     unfinished plan), with the mesh frame they are in (a GeoOrigin: local ENU about it), so
-    that ``export`` finds it."""
+    that ``export`` finds it; ``prior`` goes into every planned view's record."""
     if isinstance(frame, GeoOrigin):
         frame = MeshFrame.enu(frame)
     return CameraFile(intrinsics=intrinsics,
-                      cameras=(*placed, *(planned_record(view) for view in views)),
+                      cameras=(*placed, *(planned_record(view, prior) for view in views)),
                       frame=frame)
 
 

@@ -43,6 +43,7 @@ from nbvplan.runs.coverage import (
     write_plan_segments,
 )
 from nbvplan.runs.inputs import CameraSource, SceneModel, load_planning_inputs
+from nbvplan.runs.prior import PriorOptions
 from nbvplan.runs.resume import PLAN_NAME, PlanProgress, free_view_names, resume_views
 
 MAX_MARGIN_M = 1e4
@@ -102,6 +103,8 @@ class PlanOptions:
     plan."""
     ground_cells: GroundOptions = field(default_factory=GroundOptions)
     """Cell size and POD model of the segment table."""
+    prior: PriorOptions = field(default_factory=PriorOptions)
+    """The lost-person prior that weights each vertex's fitness term (none by default)."""
 
     def __post_init__(self) -> None:
         check_integer("views", self.views, 1)
@@ -142,7 +145,7 @@ class PlanOptions:
                 "generations": self.evolution.generations, "roi": self.roi,
                 "exact": self.exact, "search_vertices": self.search_vertices, "seed": self.seed,
                 "camera": self.camera,
-                **self.model.fingerprint_options()}
+                **self.model.fingerprint_options(), **self.prior.fingerprint_options()}
 
 
 class PlanListener:
@@ -181,21 +184,26 @@ def source_fingerprint_options(source: CameraSource) -> dict:
     return options
 
 
-def input_files(mesh: Path, cameras: CameraSource, model: SceneModel) -> list[Path]:
+def input_files(mesh: Path, cameras: CameraSource, model: SceneModel,
+                prior: PriorOptions | None = None) -> list[Path]:
     """The files a run reads, for its fingerprint."""
     return [mesh, cameras.path, *cameras.more_paths,
-            *([model.ground_file] if model.ground_file else [])]
+            *([model.ground_file] if model.ground_file else []),
+            *(prior.input_files() if prior is not None else [])]
 
 
 def run_plan(mesh: Path, cameras: CameraSource, options: PlanOptions, out: Path,
              resume: bool = False, listener: PlanListener | None = None) -> PlanRun:
     """Plan ``options.views`` views on ``mesh`` after ``cameras``, into the folder ``out``."""
     listener = listener or PlanListener()
-    fingerprint = input_fingerprint("plan", input_files(mesh, cameras, options.model), {
+    fingerprint = input_fingerprint("plan", input_files(mesh, cameras, options.model,
+                                                        options.prior), {
         **options.fingerprint_options(), **source_fingerprint_options(cameras)})
     inputs = load_planning_inputs(mesh, cameras, options.model)
     segments = prepare_plan_segments(options.segments, inputs.scene, inputs.frame, mesh,
                                      options.ground_cells)
+    prior = options.prior.densities(inputs.scene, inputs.frame, options.roi)
+    prior_record = options.prior.record()
     out_dir = ensure_writable_dir(out)
     placed, camera_file = inputs.placed, inputs.camera_file
     bounds = default_bounds(inputs.scene, options.area_m, options.z_range_m,
@@ -208,7 +216,7 @@ def run_plan(mesh: Path, cameras: CameraSource, options: PlanOptions, out: Path,
     rng = np.random.default_rng(options.seed)
     done = resume_views(out_dir, "plan", fingerprint, rng, names) if resume else []
     progress = PlanProgress(out_dir, "plan", fingerprint, camera_file, placed, done,
-                            options.views, rng)
+                            options.views, rng, prior_record)
 
     def on_view(view: PlannedView) -> None:
         progress.save(view)
@@ -220,8 +228,8 @@ def run_plan(mesh: Path, cameras: CameraSource, options: PlanOptions, out: Path,
     plan = plan_views(inputs.scene, [r.camera for r in placed], planned_intrinsics,
                       options.views, bounds, rng, options.planner_config(), roi=options.roi,
                       on_view=on_view, on_generation=listener.generation,
-                      first_step=first_step, view_names=names, done=done)
-    written = write_plan_outputs(out_dir, plan, camera_file, placed)
+                      first_step=first_step, view_names=names, done=done, prior=prior)
+    written = write_plan_outputs(out_dir, plan, camera_file, placed, prior_record)
     if segments is not None:
         written += write_plan_segments(out_dir, segments, inputs.scene,
                                        [r.camera for r in placed],
@@ -232,13 +240,15 @@ def run_plan(mesh: Path, cameras: CameraSource, options: PlanOptions, out: Path,
 
 
 def write_plan_outputs(out_dir: Path, plan: Plan, camera_file: CameraFile,
-                       placed: list[CameraRecord]) -> tuple[Path, ...]:
-    """plan.json and, for the evolutionary search, convergence.png (first, middle and last
-    view's max and mean fitness per generation)."""
+                       placed: list[CameraRecord], prior: dict | None = None
+                       ) -> tuple[Path, ...]:
+    """plan.json (``prior``: the record of the lost-person prior, in every planned view) and,
+    for the evolutionary search, convergence.png (first, middle and last view's max and mean
+    fitness per generation)."""
     from nbvplan.report.figures import convergence_figure, representative_steps
 
     write_camera_file(out_dir / PLAN_NAME, plan_camera_file(
-        plan.views, camera_file.intrinsics, placed, camera_file.frame))
+        plan.views, camera_file.intrinsics, placed, camera_file.frame, prior))
     written = [out_dir / PLAN_NAME]
     if plan.views and plan.views[0].history:
         by_step = {view.step: view for view in plan.views}

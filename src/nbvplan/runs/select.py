@@ -42,6 +42,7 @@ from nbvplan.runs.plan import (
     source_fingerprint_options,
     write_plan_outputs,
 )
+from nbvplan.runs.prior import PriorOptions
 from nbvplan.runs.resume import PlanProgress, resume_views
 from nbvplan.scene import Scene
 
@@ -64,6 +65,8 @@ class SelectOptions:
     """Search segments (GeoJSON or KML polygons) to write the table for."""
     ground_cells: GroundOptions = field(default_factory=GroundOptions)
     """Cell size and POD model of the segment table."""
+    prior: PriorOptions = field(default_factory=PriorOptions)
+    """The lost-person prior that weights each vertex's fitness term (none by default)."""
 
     def __post_init__(self) -> None:
         check_integer("views", self.views, 1)
@@ -103,6 +106,8 @@ def run_select(mesh: Path, cameras: CameraSource, candidates: CameraSource,
                                         frame=candidates.frame or inputs.frame)
     segments = prepare_plan_segments(options.segments, inputs.scene, inputs.frame, mesh,
                                      options.ground_cells)
+    prior = options.prior.densities(inputs.scene, inputs.frame, options.roi)
+    prior_record = options.prior.record()
     out_dir = ensure_writable_dir(out)
     placed = inputs.placed
     placed_names = {r.camera.name for r in placed}
@@ -112,16 +117,19 @@ def run_select(mesh: Path, cameras: CameraSource, candidates: CameraSource,
         raise InputError(str(candidates.path), "cameras", "every candidate is already placed")
     config = PlannerConfig(fitness=options.fitness, n_threads=options.n_threads)
     fingerprint = input_fingerprint(
-        "select", [*input_files(mesh, cameras, options.model), candidates.path], {
+        "select", [*input_files(mesh, cameras, options.model, options.prior),
+                   candidates.path], {
             "views": options.views, "fitness": options.fitness, "roi": options.roi,
-            **options.model.fingerprint_options(), **source_fingerprint_options(cameras)})
+            **options.model.fingerprint_options(), **options.prior.fingerprint_options(),
+            **source_fingerprint_options(cameras)})
     done: list[PlannedView] = []
     if resume:
         index_of = {camera.name: i for i, camera in enumerate(pool)}
         done = [dataclasses.replace(view, candidate_index=index_of.get(view.camera.name))
                 for view in resume_views(out_dir, "select", fingerprint, None, [])]
     total = min(options.views, len(pool))
-    progress = PlanProgress(out_dir, "select", fingerprint, camera_file, placed, done, total)
+    progress = PlanProgress(out_dir, "select", fingerprint, camera_file, placed, done, total,
+                            prior=prior_record)
 
     def on_view(view: PlannedView) -> None:
         progress.save(view)
@@ -129,8 +137,8 @@ def run_select(mesh: Path, cameras: CameraSource, candidates: CameraSource,
 
     listener.started(len(done), total)
     plan = select_views(inputs.scene, [r.camera for r in placed], pool, options.views, config,
-                        roi=options.roi, on_view=on_view, done=done)
-    written = list(write_plan_outputs(out_dir, plan, camera_file, placed))
+                        roi=options.roi, on_view=on_view, done=done, prior=prior)
+    written = list(write_plan_outputs(out_dir, plan, camera_file, placed, prior_record))
     write_ranking_csv(out_dir / "ranking.csv", plan)
     written.append(out_dir / "ranking.csv")
     shares, coverage_files = write_selection_coverage(out_dir, inputs.scene, plan,
