@@ -351,3 +351,23 @@ def test_forest_without_targets():
     assert forest.targets == ()
     assert forest.scene_with_targets().n_faces == forest.scene.n_faces
     assert (forest.face_target_ids() == -1).all()
+
+
+# --- targets from a lost-person prior ----------------------------------------------------------
+
+def test_targets_drawn_from_a_prior_lie_where_it_says_and_leave_the_trees_alone():
+    config = dataclasses.replace(SMALL, area_size_m=(40.0, 40.0), n_targets=40)
+    plain = generate_forest(config, np.random.default_rng(2))
+    rings = (2.0, 4.0, 6.0, 8.0)
+    drawn = generate_forest(config, np.random.default_rng(2), rings)
+    np.testing.assert_array_equal(plain.scene.vertices_m, drawn.scene.vertices_m)
+    assert plain.target_prior is None and drawn.target_prior.radii_m == rings
+    ipp = np.array(drawn.target_prior.centre_m)
+    assert (0 <= ipp).all() and (ipp <= 40).all()
+    distance = np.hypot(*(np.array([t.centre_m[:2] for t in drawn.targets]) - ipp).T)
+    # Nothing beyond the outer ring (2 x R95); far nearer the IPP than uniform targets are.
+    assert len(drawn.targets) == 40 and distance.max() < 16.0
+    uniform = np.hypot(*(np.array([t.centre_m[:2] for t in plain.targets]) - ipp).T)
+    assert np.median(distance) < 0.5 * np.median(uniform)
+    again = generate_forest(config, np.random.default_rng(2), rings)
+    assert [t.centre_m for t in again.targets] == [t.centre_m for t in drawn.targets]

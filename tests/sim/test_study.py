@@ -212,3 +212,31 @@ def test_unreachable_scheduler_is_an_input_error():
     pytest.importorskip("dask.distributed")
     with pytest.raises(InputError, match="scheduler"):
         run_study(dataclasses.replace(TINY, runs=1), scheduler="tcp://127.0.0.1:9")
+
+
+def test_a_study_with_a_prior_runs_each_planned_method_with_and_without_it(tmp_path):
+    from nbvplan.io.study_file import read_results_json, study_json, write_results_json
+    from nbvplan.sim.study import uses_prior
+
+    config = dataclasses.replace(TINY, runs=1, methods=("visibility", "oblique-grid"),
+                                 prior_rings_m=(2.0, 4.0, 6.0, 8.0))
+    result = run_once(config, 0)
+    assert list(result.methods) == ["visibility", "oblique-grid", "visibility with prior"]
+    assert method_of("visibility with prior") == ("visibility", "truth")
+    assert uses_prior("ground-visibility with prior on reconstruction")
+    assert not uses_prior("visibility on reconstruction")
+    with_prior = result.methods["visibility with prior"]
+    # Scored with the prior's weights (the tiny search may still pick the same poses).
+    assert with_prior.fitness != result.methods["visibility"].fitness
+    assert len(with_prior.targets_seen) == config.views + 1
+    # Recorded in results.json, which a study without the prior does not resume from.
+    write_results_json(tmp_path / "results.json", config, [result])
+    assert study_json(config, [result])["config"]["prior_rings_m"] == [2.0, 4.0, 6.0, 8.0]
+    assert read_results_json(tmp_path / "results.json", config)[0].methods.keys() \
+        == result.methods.keys()
+    with pytest.raises(InputError, match="other options"):
+        read_results_json(tmp_path / "results.json",
+                          dataclasses.replace(config, prior_rings_m=None))
+    assert "prior_rings_m" not in study_json(TINY, [])["config"]
+    with pytest.raises(InputError, match="prior_rings_m"):
+        StudyConfig(prior_rings_m=(3.0, 2.0, 4.0, 5.0))

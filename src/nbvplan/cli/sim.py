@@ -49,7 +49,7 @@ FOREST_OPTION_NAMES = {"n_targets": "--targets", "terrain_relief_m": "--relief",
                        "trees_per_hectare": "--trees-per-ha", "altitude_m": "--altitude"}
 STUDY_OPTION_NAMES = {"methods": "--fitness", "models": "--model",
                       "reconstruction_canopy": "--canopy", "detect_extent_px": "--detect-extent",
-                      "pose_noise": "--pose-noise"}
+                      "pose_noise": "--pose-noise", "area_size_m": "--area-size"}
 DEMO_METHODS = ("visibility", "geometry", "ground-visibility", "random", "nadir",
                 "oblique-grid")
 """The demo's methods: both fitnesses, J_v on the ground, and the three baselines."""
@@ -247,6 +247,15 @@ def simulate(
         "--pose-noise", help="SIGMA_M,SIGMA_DEG: also judge the views as a drone flies them, "
         "each pose off by Gaussian errors (x, y: SIGMA_M; z: half of it; gimbal pitch and "
         "heading: SIGMA_DEG), the same errors for every method's k-th view.")] = None,
+    prior_rings: Annotated[str | None, typer.Option(
+        "--prior-rings", help="R25,R50,R75,R95 metres: draw each forest's targets from a "
+        "lost-person prior of these distance rings (25 % of the probability in each of the "
+        "first three, 20 % in the fourth, 5 % out to 2 x R95) about an initial planning point "
+        "drawn uniformly in the area, and run each planned method also with that prior "
+        "(\"... with prior\").")] = None,
+    area_size: Annotated[str, typer.Option(
+        "--area-size", help="W,D: the forest's area in metres (the 6 x 6 nadir grid spreads "
+        "over it).")] = ",".join(f"{v:g}" for v in FOREST_DEFAULTS.area_size_m),
     trees_per_ha: TreesOption = FOREST_DEFAULTS.trees_per_hectare,
     relief: ReliefOption = FOREST_DEFAULTS.terrain_relief_m,
     crowns: CrownsOption = Crowns.mixed,
@@ -274,12 +283,15 @@ def simulate(
     forest_config = _forest_config(FOREST_DEFAULTS.n_targets, trees_per_ha, relief, crowns,
                                    crown_base)
     with option_errors(STUDY_OPTION_NAMES):
+        forest_config = dataclasses.replace(
+            forest_config, area_size_m=parse_numbers(area_size, 2, "--area-size"))
         config = dataclasses.replace(
             _study_config(runs, views, _parse_methods(fitness), population, generations, seed,
                           exact),
             models=_parse_list(model), reconstruction_canopy=canopy, forest=forest_config,
             detect_extent_px=_parse_extents(detect_extent), camera=camera,
-            pose_noise=parse_numbers(pose_noise, 2, "--pose-noise"))
+            pose_noise=parse_numbers(pose_noise, 2, "--pose-noise"),
+            prior_rings_m=parse_numbers(prior_rings, 4, "--prior-rings"))
         if jobs is not None:
             check_integer("jobs", jobs, 1)
     command = "nbvplan simulate " + " ".join(a for a in sys.argv[2:] if a != "--resume") \

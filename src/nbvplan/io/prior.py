@@ -92,7 +92,7 @@ def read_prior_raster(path: str | os.PathLike, frame: MeshFrame,
         xy = frame.xy_in_crs(points_m, crs.to_wkt())
     except InputError as error:
         raise InputError(source, "crs", error.message) from None
-    columns, rows = ~transform * (xy[:, 0], xy[:, 1])
+    columns, rows = ~transform @ (xy[:, 0], xy[:, 1])
     columns, rows = np.asarray(columns, dtype=np.float64), np.asarray(rows, dtype=np.float64)
     height, width = cells.shape
     on_raster = (columns >= 0) & (columns < width) & (rows >= 0) & (rows < height)

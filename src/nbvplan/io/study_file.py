@@ -28,8 +28,11 @@ def _camera_json(camera: Camera) -> dict:
 
 
 def _config_json(config: StudyConfig) -> dict:
+    # The prior only where there is one: results.json of studies without it stay as they were.
+    prior = ({} if config.prior_rings_m is None
+             else {"prior_rings_m": list(config.prior_rings_m)})
     # Through JSON once, so that it compares equal to what a reader gets back.
-    return json.loads(json.dumps({
+    return json.loads(json.dumps({**prior,
         "runs": config.runs, "views": config.views, "methods": list(config.methods),
         "models": list(config.models), "reconstruction_canopy": config.reconstruction_canopy,
         "detect_extent_px": list(config.detect_extent_px), "camera": config.camera,
@@ -181,6 +184,14 @@ def summary_markdown(config: StudyConfig, results: Sequence[RunResult],
         lines += [f"Command: `{command}`", ""]
     if wall_s is not None:
         lines += [f"Wall time: {wall_s:.0f} s", ""]
+    if config.prior_rings_m is not None:
+        rings = ", ".join(f"{r:g}" for r in config.prior_rings_m)
+        lines += [f"Targets drawn from a lost-person prior: rings R25, R50, R75, R95 = {rings} m "
+                  "about an initial planning point drawn uniformly in each forest's area "
+                  "(25 % of the probability in each of the first three rings, 20 % in the "
+                  "fourth, 5 % out to 2 x R95). Methods \"with prior\" weight every vertex's "
+                  "fitness term by the same prior; the others plan without it, from the same "
+                  "seed.", ""]
     lines += ["Targets seen by at least one camera (mean [min, max] over runs) after the "
               "initial 36 nadir views plus N added views:", ""]
     lines.append("| method | " + " | ".join(f"N = {v}" for v in views) + " |")

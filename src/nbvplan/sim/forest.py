@@ -41,6 +41,7 @@ import numpy as np
 
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.errors import InputError
+from nbvplan.prior import RingPrior
 from nbvplan.scene import FaceLabel, Scene
 from nbvplan.sim.forest_config import (  # noqa: F401  (re-exported: the forest's public API)
     BENCHMARK_CONFIG,
@@ -217,6 +218,9 @@ class Forest:
     """(x_min, y_min, x_max, y_max) of the area of interest in metres."""
     config: ForestConfig
     """The configuration the forest was generated from."""
+    target_prior: RingPrior | None = None
+    """The lost-person prior the targets were drawn from, when they were (see
+    :func:`generate_forest`); None: uniformly under the crowns."""
     _cache: dict = field(default_factory=dict, init=False, repr=False)
 
     def scene_with_targets(self) -> Scene:
@@ -317,7 +321,8 @@ def initial_nadir_cameras(forest: Forest, intrinsics: Intrinsics | None = None,
 
 
 def generate_forest(config: ForestConfig | None = None,
-                    rng: np.random.Generator | None = None) -> Forest:
+                    rng: np.random.Generator | None = None,
+                    target_rings_m: tuple[float, float, float, float] | None = None) -> Forest:
     """Generate a random forest with targets under its crowns; the same seed gives the same forest.
 
     The generator draws from four independent child streams (terrain, trees, leaves, targets)
@@ -327,6 +332,12 @@ def generate_forest(config: ForestConfig | None = None,
     ----------
     config : the forest's parameters; None means ``ForestConfig()``
     rng : the random source (required in practice: pass ``np.random.default_rng(seed)``)
+    target_rings_m : (r25, r50, r75, r95) metres, optional: draw the targets from the
+        lost-person prior of these rings (:class:`~nbvplan.prior.RingPrior`) about an initial
+        planning point drawn uniformly over the area (first, from the targets' stream): a
+        target under the crowns is kept with probability proportional to the prior's density
+        there, so targets lie under crowns with density proportional to the prior. The
+        terrain and trees do not change; :attr:`Forest.target_prior` says where the IPP fell.
 
     Raises
     ------
@@ -351,9 +362,14 @@ def generate_forest(config: ForestConfig | None = None,
     vertices, faces, labels = _concatenate(parts)
     scene = _scene_exact(vertices, faces, labels)
 
-    targets = _place_targets(config, terrain, trees, target_rng)
+    prior = None
+    if target_rings_m is not None:
+        ipp = target_rng.uniform((0.0, 0.0), (width, depth))
+        prior = RingPrior((float(ipp[0]), float(ipp[1])), target_rings_m)
+    targets = _place_targets(config, terrain, trees, target_rng, prior)
     return Forest(scene=scene, targets=targets, trees=trees, terrain=terrain,
-                  area_m=(0.0, 0.0, float(width), float(depth)), config=config)
+                  area_m=(0.0, 0.0, float(width), float(depth)), config=config,
+                  target_prior=prior)
 
 
 # --- terrain -----------------------------------------------------------------------------------
@@ -589,8 +605,11 @@ def _box_mesh(lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndar
 
 
 def _place_targets(config: ForestConfig, terrain: Terrain, trees: tuple[Tree, ...],
-                   rng: np.random.Generator) -> tuple[Target, ...]:
-    """Targets at random points inside crown footprints, clear of trunks and of each other."""
+                   rng: np.random.Generator, prior: RingPrior | None = None
+                   ) -> tuple[Target, ...]:
+    """Targets at random points inside crown footprints, clear of trunks and of each other;
+    with ``prior``, each point kept with probability density / the prior's largest density
+    (rejection sampling)."""
     n_targets = config.n_targets
     if n_targets == 0:
         return ()
@@ -605,6 +624,7 @@ def _place_targets(config: ForestConfig, terrain: Terrain, trees: tuple[Tree, ..
     posture_p = np.asarray(config.posture_weights, dtype=np.float64)
     posture_p = posture_p / posture_p.sum()
     postures = list(Posture)
+    peak_density = None if prior is None else float(prior.ring_densities.max())
     templates = {p: _body_boxes(p, config.target_size_m) for p in postures}
     half_extent = {p: np.abs(templates[p][:, :, :2]).max(axis=(0, 1)) for p in postures}
 
@@ -623,6 +643,9 @@ def _place_targets(config: ForestConfig, terrain: Terrain, trees: tuple[Tree, ..
         rho = config.target_crown_fraction * crown_r[k] * math.sqrt(rng.uniform())
         phi = rng.uniform(0.0, 2.0 * np.pi)
         centre = trunk_xy[k] + rho * np.array([math.cos(phi), math.sin(phi)])
+        if (prior is not None and rng.uniform() * peak_density
+                >= prior.density(centre[None, :])[0]):
+            continue
         heading_deg = float(rng.uniform(0.0, 360.0))
         posture = postures[int(rng.choice(len(postures), p=posture_p))]
         heading = math.radians(heading_deg)

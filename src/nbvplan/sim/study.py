@@ -6,6 +6,12 @@ the targets seen by at least one camera and the target pixels summed over camera
 The planner sees the forest without its targets. Runs are independent and seeded from one
 ``np.random.SeedSequence``, so a run's result does not depend on how runs are spread over
 processes or machines.
+
+With ``StudyConfig.prior_rings_m`` the targets are drawn from a lost-person prior (distance
+rings about an initial planning point drawn uniformly in each forest's area,
+:func:`nbvplan.sim.forest.generate_forest`), and each planned method runs twice from the same
+seed: without the prior and with it (``"... with prior"``: every vertex's fitness term weighted
+by the same prior, :mod:`nbvplan.prior`).
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ from nbvplan.planner import (
     plan_views,
 )
 from nbvplan.planning_scene import CanopyModel, planning_scene
+from nbvplan.prior import check_rings
 from nbvplan.scene import Scene
 from nbvplan.sim.baselines import oblique_grid_views, random_nadir_views, random_views
 from nbvplan.sim.forest import (
@@ -56,18 +63,27 @@ the ground estimated from it (:func:`nbvplan.ground.estimate_ground`) and its ca
 ``StudyConfig.reconstruction_canopy`` says. Detection is always judged in the true forest."""
 RECONSTRUCTION_SUFFIX = " on reconstruction"
 """A planned method's result name when it planned on the reconstruction."""
+PRIOR_SUFFIX = " with prior"
+"""A planned method's result name when its fitness was weighted by the lost-person prior."""
 
 
-def result_name(method: str, model: str) -> str:
-    """The name a method's results go under: the method itself on the truth."""
-    return method if model == "truth" else method + RECONSTRUCTION_SUFFIX
+def result_name(method: str, model: str, prior: bool = False) -> str:
+    """The name a method's results go under: the method itself on the truth without a prior,
+    then `` with prior`` and `` on reconstruction`` where they apply."""
+    name = method + (PRIOR_SUFFIX if prior else "")
+    return name if model == "truth" else name + RECONSTRUCTION_SUFFIX
 
 
 def method_of(name: str) -> tuple[str, str]:
-    """(method, model) of a result name (the inverse of :func:`result_name`)."""
-    if name.endswith(RECONSTRUCTION_SUFFIX):
-        return name.removesuffix(RECONSTRUCTION_SUFFIX), "reconstruction"
-    return name, "truth"
+    """(method, model) of a result name (:func:`result_name`; :func:`uses_prior` tells the
+    prior)."""
+    model = "reconstruction" if name.endswith(RECONSTRUCTION_SUFFIX) else "truth"
+    return name.removesuffix(RECONSTRUCTION_SUFFIX).removesuffix(PRIOR_SUFFIX), model
+
+
+def uses_prior(name: str) -> bool:
+    """Whether a result name's method planned with the lost-person prior."""
+    return name.removesuffix(RECONSTRUCTION_SUFFIX).endswith(PRIOR_SUFFIX)
 
 
 @dataclass(frozen=True)
@@ -113,6 +129,10 @@ class StudyConfig:
     """How far outside the area the planned and random views may stand, metres."""
     resolution_scale: float = 1.0
     """Render resolution for detection, relative to the default 640 x 480."""
+    prior_rings_m: tuple[float, float, float, float] | None = None
+    """(r25, r50, r75, r95) metres: draw each forest's targets from a lost-person prior of
+    these rings about an IPP drawn uniformly in its area, and run each planned method with and
+    without that prior; None: targets uniformly under the crowns, no prior."""
     seed: int = 0
     """Seeds every forest and every search of the study."""
 
@@ -151,6 +171,8 @@ class StudyConfig:
             raise InputError("", "resolution_scale", "must be > 0")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise InputError("", "seed", f"must be an integer >= 0, got {self.seed!r}")
+        if self.prior_rings_m is not None:
+            object.__setattr__(self, "prior_rings_m", check_rings(self.prior_rings_m))
 
 
 @dataclass(frozen=True)
@@ -213,7 +235,8 @@ def run_seeds(config: StudyConfig) -> list[np.random.SeedSequence]:
 def make_forest(config: StudyConfig, run: int) -> Forest:
     """The forest of run ``run`` (the same one :func:`run_once` uses)."""
     forest_seed = run_seeds(config)[run].spawn(1 + len(ALL_METHODS))[0]
-    return generate_forest(config.forest, np.random.default_rng(forest_seed))
+    return generate_forest(config.forest, np.random.default_rng(forest_seed),
+                           config.prior_rings_m)
 
 
 def run_once(config: StudyConfig, run: int, n_threads: int | None = 1,
@@ -229,7 +252,8 @@ def run_once(config: StudyConfig, run: int, n_threads: int | None = 1,
         raise InputError("", "run", f"must be in 0..{config.runs - 1}, got {run}")
     start = time.perf_counter()
     seeds = run_seeds(config)[run].spawn(1 + len(ALL_METHODS))
-    forest = generate_forest(config.forest, np.random.default_rng(seeds[0]))
+    forest = generate_forest(config.forest, np.random.default_rng(seeds[0]),
+                             config.prior_rings_m)
     method_seeds = dict(zip(ALL_METHODS, seeds[1:], strict=True))
     intrinsics = study_intrinsics(config)
     # The same pose errors for every method's k-th view: the methods face the same wind.
@@ -249,10 +273,15 @@ def run_once(config: StudyConfig, run: int, n_threads: int | None = 1,
         model_bounds = (bounds if model == "truth" else
                         default_bounds(scene, area_m=area, pitch_range_deg=config.pitch_range_deg,
                                        ground=ground))
-        for method in config.methods:
+        variants = [(method, False) for method in config.methods]
+        if forest.target_prior is not None:
+            variants += [(method, True) for method in config.methods
+                         if method in PLANNED_METHODS]
+        for method, with_prior in variants:
             if method not in PLANNED_METHODS and model != config.models[0]:
                 continue  # baselines plan on nothing: once is enough
-            name = result_name(method, model) if method in PLANNED_METHODS else method
+            name = (result_name(method, model, with_prior) if method in PLANNED_METHODS
+                    else method)
             method_start = time.perf_counter()
             # Every model's search of a method starts from the same seed.
             rng = np.random.default_rng(method_seeds[method])
@@ -264,6 +293,8 @@ def run_once(config: StudyConfig, run: int, n_threads: int | None = 1,
                                   PlannerConfig(fitness=kind, evolution=config.evolution,
                                                 n_threads=n_threads, exact=config.exact),
                                   roi=roi,
+                                  prior=(forest.target_prior.density(scene.vertices_m)
+                                         if with_prior else None),
                                   on_view=None if on_view is None else
                                   (lambda view, name=name: on_view(name, view.step)))
                 cameras = [view.camera for view in plan.views]
