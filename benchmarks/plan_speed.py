@@ -15,6 +15,7 @@ Cases (20-view plans from the 36 nadir cameras, default pose box unless said):
 
 Usage: python benchmarks/plan_speed.py [--cases default,below-canopy,hills] [--seeds 0,1,2]
        [--views 20] [--fitness visibility] [--paths default,exact] [--threads 2]
+       [--search-vertices 16384]
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ import time
 import numpy as np
 from plan_quality import placed_log_det
 
-from nbvplan.planner import PlannerConfig, default_bounds, plan_views
+from nbvplan.planner import DEFAULT_SEARCH_VERTICES, PlannerConfig, default_bounds, plan_views
 from nbvplan.sim import (
     BENCHMARK_CONFIG,
     ForestConfig,
@@ -48,7 +49,7 @@ CASES = {
 
 
 def one_plan(case: str, fitness: str, exact: bool, views: int, seed: int, threads: int,
-             queue) -> None:
+             search_vertices: int, queue) -> None:
     config, z_range = CASES[case]
     forest = generate_forest(config, np.random.default_rng(seed))
     intrinsics = default_intrinsics()
@@ -60,7 +61,8 @@ def one_plan(case: str, fitness: str, exact: bool, views: int, seed: int, thread
     first = []
     plan = plan_views(forest.scene, initial, intrinsics, views, bounds,
                       np.random.default_rng(seed + 1),
-                      PlannerConfig(fitness=fitness, exact=exact, n_threads=threads),
+                      PlannerConfig(fitness=fitness, exact=exact, n_threads=threads,
+                                    search_vertices=search_vertices),
                       on_view=lambda view: first or first.append(time.perf_counter() - start))
     wall = time.perf_counter() - start
     usage = resource.getrusage(resource.RUSAGE_SELF)
@@ -89,6 +91,8 @@ def main() -> None:
     parser.add_argument("--fitness", default="visibility")
     parser.add_argument("--paths", default="default,exact")
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--search-vertices", type=int, default=DEFAULT_SEARCH_VERTICES,
+                        help="The default path's sample (0: every vertex of the region).")
     args = parser.parse_args()
     paths = args.paths.split(",")
     seeds = [int(s) for s in args.seeds.split(",")]
@@ -104,7 +108,8 @@ def main() -> None:
             for seed in seeds:
                 for path in paths:
                     wall, first, cpu, peak, reached, faces, search = measure(
-                        case, fitness, path == "exact", args.views, seed, args.threads)
+                        case, fitness, path == "exact", args.views, seed, args.threads,
+                        args.search_vertices)
                     rows[path].append((wall, first, reached))
                     print(f"{case:>12} {fitness:>10} {seed:>4} {search:>6} {faces:>7} "
                           f"{wall:>7.1f} {first:>7.2f} {cpu:>7.1f} {peak:>7.0f} "
