@@ -20,6 +20,7 @@ from nbvplan.errors import InputError
 from nbvplan.fitness import FITNESS_KINDS, CoverageState, GeometryPrior, VisibilityWeights
 from nbvplan.ground import GroundModel
 from nbvplan.optimize import EvolutionConfig, GenerationStats, SearchBounds, evolve
+from nbvplan.pose_noise import check_pose_noise, perturb, perturbed_poses
 from nbvplan.scene import DEFAULT_SEGMENT_EPSILON, FaceLabel, Scene
 from nbvplan.visibility import DEFAULT_TABLE_GRID, VertexVisibility, single_threaded_blas
 
@@ -50,6 +51,9 @@ beneath (see :mod:`nbvplan.altitude`)."""
 DEFAULT_PITCH_RANGE_DEG = (-90.0, -20.0)
 """Default gimbal pitch range of the search, degrees: nadir up to 20 degrees below the
 horizon."""
+
+DEFAULT_ROBUST_COPIES = 8
+"""Perturbed copies a robust search scores each candidate on (``PlannerConfig.robust``)."""
 
 
 @dataclass(frozen=True)
@@ -89,6 +93,15 @@ class PlannerConfig:
     """Unless ``exact``: the search scores candidates on a spatially stratified sample of this
     many vertices of the region of interest (its sum scaled up to the whole region), and
     re-scores its finalists on every vertex. 0 = every vertex."""
+    robust: tuple[float, float] | None = None
+    """(sigma_m, sigma_deg): views that survive pose error. Every candidate is scored by its
+    mean fitness over ``robust_copies`` perturbed copies of its pose (the pose-error model of
+    :mod:`nbvplan.pose_noise`), the same copies for every candidate of a view; the
+    finalists are ranked by that mean, re-scored the same way (rays to the sample, then
+    exactly). The view placed, and the state updated, is the unperturbed pose: what the
+    drone is told to fly. None: each candidate is scored as it is."""
+    robust_copies: int = DEFAULT_ROBUST_COPIES
+    """Perturbed copies per candidate with ``robust``."""
 
     def __post_init__(self) -> None:
         check_choice("fitness", self.fitness, FITNESS_KINDS)
@@ -100,6 +113,9 @@ class PlannerConfig:
             check_integer(name, getattr(self, name), low, high)
         if self.n_threads is not None:
             check_integer("n_threads", self.n_threads, 1)
+        if self.robust is not None:
+            object.__setattr__(self, "robust", check_pose_noise("robust", self.robust))
+        check_integer("robust_copies", self.robust_copies, 1, 1000)
 
 
 @dataclass(frozen=True)
@@ -121,6 +137,9 @@ class PlannedView:
     """Candidate poses scored to find this view."""
     candidate_index: int | None = None
     """Index into the candidate list, for brute force."""
+    robust_fitness: float | None = None
+    """With ``PlannerConfig.robust``: the mean exact fitness of the perturbed copies this
+    view was chosen by (``fitness`` is that of the pose itself); None without."""
 
 
 @dataclass(frozen=True)
@@ -293,6 +312,74 @@ def cameras_of(genes: np.ndarray, intrinsics: Intrinsics,
     return [Camera(p, g[3], g[4], intrinsics) for p, g in zip(positions, genes, strict=True)]
 
 
+@dataclass(frozen=True)
+class PerturbedCopies:
+    """The perturbed copies every candidate of one view is scored on (common random numbers:
+    the same K pose errors for every candidate, so candidates are compared under the same
+    errors, not under different luck).
+
+    A batch of P candidates becomes P * K poses, candidate-major (row ``p * K + k`` is
+    candidate p under error k), scored in one batch; :meth:`mean` folds the scores back.
+    """
+
+    noise: np.ndarray
+    """(K, 5) standard normal draws: x, y, z, pitch, yaw (see :mod:`nbvplan.pose_noise`)."""
+    sigma_m: float
+    sigma_deg: float
+
+    @classmethod
+    def for_view(cls, config: PlannerConfig, rng: np.random.Generator
+                 ) -> PerturbedCopies | None:
+        """This view's copies (None without ``config.robust``).
+
+        Drawn from a stream jumped far ahead of ``rng``'s current state, so ``rng`` itself is
+        not advanced: the search draws what it would draw without ``robust`` (with zero sigma
+        the plan is the plain plan), and a run resumed with ``rng`` restored after the last
+        finished view draws the same copies.
+        """
+        if config.robust is None:
+            return None
+        jumped = getattr(rng.bit_generator, "jumped", None)
+        stream = rng if jumped is None else np.random.Generator(jumped())
+        return cls(stream.standard_normal((config.robust_copies, 5)), *config.robust)
+
+    @property
+    def n_copies(self) -> int:
+        return len(self.noise)
+
+    def poses(self, positions_m: np.ndarray, pitch_deg: np.ndarray, yaw_deg: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(P * K, 3) positions, (P * K,) pitch and yaw of the copies of P poses (arrays as
+        :func:`nbvplan.pose_noise.perturb` takes them)."""
+        k = self.n_copies
+        return perturb(np.repeat(positions_m, k, axis=0), np.repeat(pitch_deg, k),
+                       np.repeat(yaw_deg, k), np.tile(self.noise, (len(positions_m), 1)),
+                       self.sigma_m, self.sigma_deg)
+
+    def cameras(self, cameras: Sequence[Camera]) -> list[Camera]:
+        """The P * K copies of P cameras."""
+        repeated = [camera for camera in cameras for _ in range(self.n_copies)]
+        return perturbed_poses(repeated, np.tile(self.noise, (len(cameras), 1)),
+                               self.sigma_m, self.sigma_deg)
+
+    def mean(self, scores: np.ndarray) -> np.ndarray:
+        """(P,) mean over each candidate's copies of (P * K,) scores."""
+        scores = np.asarray(scores, dtype=np.float64).reshape(-1, self.n_copies)
+        # The mean as the first copy plus the mean deviation from it: copies that all score the
+        # same (zero sigma) give that score exactly, bit for bit, so such a plan is the plain
+        # plan.
+        return scores[:, 0] + (scores - scores[:, :1]).mean(axis=1)
+
+
+def robust_scores(score: Callable[[list[Camera]], np.ndarray], cameras: Sequence[Camera],
+                  copies: PerturbedCopies | None) -> np.ndarray:
+    """(P,) ``score`` of each camera, or, with ``copies``, its mean over the copies (one
+    ``score`` call for all of them)."""
+    if copies is None:
+        return np.asarray(score(list(cameras)), dtype=np.float64)
+    return copies.mean(score(copies.cameras(cameras)))
+
+
 class _SampledScorer:
     """Scores candidates on a stratified sample of the ROI, from the scene's depth table.
 
@@ -339,19 +426,24 @@ class _SampledScorer:
         raw = np.array(self.visibility.map_threads(cameras, score))
         return baseline + self.scale * (raw - baseline)
 
-    def scores(self, genes: np.ndarray, bounds: SearchBounds,
-               intrinsics: Intrinsics) -> np.ndarray:
+    def scores(self, genes: np.ndarray, bounds: SearchBounds, intrinsics: Intrinsics,
+               copies: PerturbedCopies | None = None) -> np.ndarray:
         """(P,) estimated fitness of the poses ``genes`` ((P, 5): x, y, altitude, pitch,
-        yaw) in ``bounds``."""
+        yaw) in ``bounds``; with ``copies``, the mean over their perturbed copies, all P * K
+        scored in one kernel batch."""
         coverage, kind = self.state.coverage, self.state.config.fitness
         baseline = coverage.baseline(kind)
         genes = np.asarray(genes, dtype=np.float64)
-        rotations = rotation_cam_from_world(np.radians(genes[:, 3]), np.radians(genes[:, 4]))
-        raw = coverage.table_fitness_poses(kind, bounds.positions_m(genes), rotations,
+        positions, pitch, yaw = bounds.positions_m(genes), genes[:, 3], genes[:, 4]
+        if copies is not None:
+            positions, pitch, yaw = copies.poses(positions, pitch, yaw)
+        rotations = rotation_cam_from_world(np.radians(pitch), np.radians(yaw))
+        raw = coverage.table_fitness_poses(kind, positions, rotations,
                                            intrinsics, self.visibility, self.table,
                                            self.state_index, self.visibility.n_threads,
                                            self.table_rows)
-        return baseline + self.scale * (raw - baseline)
+        estimated = baseline + self.scale * (raw - baseline)
+        return estimated if copies is None else copies.mean(estimated)
 
 
 def _check_views(n_views: int) -> None:
@@ -389,11 +481,13 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
     state = _GreedyState(scene, initial, config, roi)
     scorer = None if config.exact else _SampledScorer(state)
 
+    copies: PerturbedCopies | None = None  # this view's, with config.robust
+
     def exact_objective(genes: np.ndarray) -> np.ndarray:
-        return state.score_poses(cameras_of(genes, intrinsics, bounds))
+        return robust_scores(state.score_poses, cameras_of(genes, intrinsics, bounds), copies)
 
     def estimated_objective(genes: np.ndarray) -> np.ndarray:
-        return scorer.scores(genes, bounds, intrinsics)
+        return scorer.scores(genes, bounds, intrinsics, copies)
 
     if len(done) > n_views:
         raise InputError("", "done", f"{len(done)} views done, but only {n_views} asked for")
@@ -407,11 +501,14 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
             if on_generation is not None:
                 on_generation(step, stats)
 
-        seen = None
+        seen, robust_fitness = None, None
+        copies = PerturbedCopies.for_view(config, rng)
         with single_threaded_blas():
             if scorer is None:
                 result = evolve(exact_objective, bounds, config.evolution, rng, report)
                 genes, fitness = result.genes, result.fitness
+                if copies is not None:
+                    robust_fitness, fitness = fitness, None  # the pose's own: below
             else:
                 result = evolve(estimated_objective, bounds, config.evolution, rng, report,
                                 keep=config.finalists)
@@ -421,24 +518,36 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
                 if len(cameras) > config.exact_finalists and scorer.sampled:
                     evaluations += len(cameras)
                     # Rays to the sample first (no bin error), then the best on every vertex.
-                    order = np.argsort(-scorer.ray_scores(cameras), kind="stable")
+                    ray = robust_scores(scorer.ray_scores, cameras, copies)
+                    order = np.argsort(-ray, kind="stable")
                     keep = np.sort(order[:config.exact_finalists])
                     finalists = finalists[keep]
                     cameras = [cameras[i] for i in keep]
-                # Exact fitness and visibility together: the winner's is placed as it is.
-                scored = state.visibility.map_visible(
-                    cameras, lambda camera, visible: (state.fitness(camera, visible), visible))
-                best = int(np.argmax([value for value, _ in scored]))
-                genes, (fitness, seen) = tuple(finalists[best]), scored[best]
-                fitness = float(fitness)
-                result = dataclasses.replace(result, n_evaluations=evaluations + len(scored))
+                if copies is None:
+                    # Exact fitness and visibility together: the winner's is placed as it is.
+                    scored = state.visibility.map_visible(
+                        cameras, lambda camera, visible: (state.fitness(camera, visible),
+                                                          visible))
+                    best = int(np.argmax([value for value, _ in scored]))
+                    genes, (fitness, seen) = tuple(finalists[best]), scored[best]
+                    fitness = float(fitness)
+                else:
+                    # Ranked by the exact mean over the copies; the pose itself is placed.
+                    exact = robust_scores(state.score_poses, cameras, copies)
+                    best = int(np.argmax(exact))
+                    genes, robust_fitness, fitness = tuple(finalists[best]), exact[best], None
+                result = dataclasses.replace(result, n_evaluations=evaluations + len(cameras))
         name = f"nbv_{step:02d}" if view_names is None else view_names[step - first_step]
         position = bounds.positions_m(np.asarray(genes))[0]
         camera = Camera(position, genes[3], genes[4], intrinsics, name=name)
         if seen is None:
             seen = state.visibility.visible(camera)
-        view = state.place(step, camera, seen, fitness, history=result.history,
-                           n_evaluations=result.n_evaluations)
+        if fitness is None:
+            fitness = state.fitness(camera, seen)
+        view = state.place(step, camera, seen, float(fitness), history=result.history,
+                           n_evaluations=result.n_evaluations,
+                           robust_fitness=None if robust_fitness is None
+                           else float(robust_fitness))
         if on_view is not None:
             on_view(view)
     if scorer is None:

@@ -15,8 +15,8 @@ from nbvplan.io.cameras import (
     write_camera_file,
 )
 from nbvplan.io.mesh import write_ply
+from nbvplan.pose_noise import perturbed_poses
 from nbvplan.sim.forest import ForestConfig, generate_forest, initial_nadir_cameras
-from nbvplan.sim.study import perturbed_poses
 
 ORIGIN = GeoOrigin(47.0, 8.0, 500.0)
 

@@ -5,7 +5,6 @@ import dataclasses
 import numpy as np
 import pytest
 
-from nbvplan.camera import Camera
 from nbvplan.errors import InputError
 from nbvplan.optimize import EvolutionConfig
 from nbvplan.planner import default_bounds
@@ -24,7 +23,6 @@ from nbvplan.sim.study import (
     cumulative_extent_detection,
     make_forest,
     method_of,
-    perturbed_poses,
     planning_model,
     run_once,
     run_study,
@@ -131,20 +129,6 @@ def test_detection_at_more_than_one_pixel():
         StudyConfig(detect_extent_px=(4, 1))
     with pytest.raises(InputError, match="detect_extent_px"):
         StudyConfig(detect_extent_px=(0,))
-
-
-def test_pose_noise_model():
-    k = default_intrinsics()
-    cameras = [Camera((1.0, 2.0, 30.0), -60.0, 350.0, k, name="a"),
-               Camera((5.0, 5.0, 30.0), -89.0, 10.0, k, name="b")]
-    assert perturbed_poses(cameras, np.zeros((2, 5)), 2.0, 1.5) == cameras
-    noise = np.array([[1.0, -1.0, 1.0, 1.0, 20.0], [0.0, 0.0, 0.0, 5.0, 0.0]])
-    a, b = perturbed_poses(cameras, noise, 2.0, 1.5)
-    np.testing.assert_allclose(a.position_m, (3.0, 0.0, 31.0))   # z: half the sigma
-    assert a.pitch_deg == pytest.approx(-58.5) and a.yaw_deg == pytest.approx(20.0)
-    assert b.pitch_deg == -81.5 and b.name == "b"
-    assert perturbed_poses(cameras[1:], np.array([[0, 0, 0, -9.0, 0]]), 1.0, 1.0)[0] \
-        .pitch_deg == -90.0                                     # clipped
 
 
 def test_the_study_judges_views_as_flown_with_pose_errors():

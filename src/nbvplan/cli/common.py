@@ -249,6 +249,15 @@ PlacedCamerasOption = Annotated[list[Path], typer.Option(
     "and a folder of the photos its flight took: all count as placed, in the first's frame.")]
 OutFolderOption = Annotated[Path, typer.Option("--out", help="Output folder (created if "
                                                               "needed).")]
+RobustOption = Annotated[str | None, typer.Option(
+    "--robust", help="SIGMA_M,SIGMA_DEG: views that survive pose error. Score each candidate "
+    "by its mean fitness over --robust-copies perturbed copies of its pose (x, y off by "
+    "SIGMA_M, z by half of it, gimbal pitch and heading by SIGMA_DEG; the same copies for "
+    "every candidate of a view); the unperturbed pose is planned. A consumer drone: about "
+    "2,1.5.")]
+RobustCopiesOption = Annotated[int, typer.Option(
+    "--robust-copies", help="Perturbed copies per candidate with --robust (search time grows "
+    "with them).")]
 ExactOption = Annotated[bool, typer.Option(
     "--exact", help="Score every candidate with exact ray queries to every vertex (the "
     "reference path; 10x slower or more). By default candidates are scored on a sample of "

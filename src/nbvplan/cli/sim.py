@@ -27,6 +27,7 @@ from nbvplan.cli.common import (
     MeshArgument,
     OutFolderOption,
     ResumeOption,
+    RobustCopiesOption,
     camera_source,
     console,
     handles_input_errors,
@@ -247,6 +248,11 @@ def simulate(
         "--pose-noise", help="SIGMA_M,SIGMA_DEG: also judge the views as a drone flies them, "
         "each pose off by Gaussian errors (x, y: SIGMA_M; z: half of it; gimbal pitch and "
         "heading: SIGMA_DEG), the same errors for every method's k-th view.")] = None,
+    robust: Annotated[str | None, typer.Option(
+        "--robust", help="SIGMA_M,SIGMA_DEG: also plan every planned method robustly (as plan "
+        "--robust does), its results as METHOD-robust beside the plain ones, from the same "
+        "seed; with --pose-noise both are flown with the same errors.")] = None,
+    robust_copies: RobustCopiesOption = STUDY_DEFAULTS.robust_copies,
     trees_per_ha: TreesOption = FOREST_DEFAULTS.trees_per_hectare,
     relief: ReliefOption = FOREST_DEFAULTS.terrain_relief_m,
     crowns: CrownsOption = Crowns.mixed,
@@ -279,7 +285,8 @@ def simulate(
                           exact),
             models=_parse_list(model), reconstruction_canopy=canopy, forest=forest_config,
             detect_extent_px=_parse_extents(detect_extent), camera=camera,
-            pose_noise=parse_numbers(pose_noise, 2, "--pose-noise"))
+            pose_noise=parse_numbers(pose_noise, 2, "--pose-noise"),
+            robust=parse_numbers(robust, 2, "--robust"), robust_copies=robust_copies)
         if jobs is not None:
             check_integer("jobs", jobs, 1)
     command = "nbvplan simulate " + " ".join(a for a in sys.argv[2:] if a != "--resume") \

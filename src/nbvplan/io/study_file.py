@@ -12,7 +12,16 @@ import numpy as np
 from nbvplan.camera import Camera
 from nbvplan.errors import InputError
 from nbvplan.io.atomic import write_text_atomic
-from nbvplan.sim.study import MethodResult, RunResult, StudyConfig, study_intrinsics, summarize
+from nbvplan.sim.study import (
+    PLANNED_METHODS,
+    MethodResult,
+    RunResult,
+    StudyConfig,
+    method_of,
+    result_name,
+    study_intrinsics,
+    summarize,
+)
 
 SUMMARY_VIEWS = (0, 5, 10, 20)
 
@@ -28,8 +37,11 @@ def _camera_json(camera: Camera) -> dict:
 
 
 def _config_json(config: StudyConfig) -> dict:
+    # The robust options only where set, so a study written before they existed resumes.
+    robust = {} if config.robust is None else {"robust": list(config.robust),
+                                               "robust_copies": config.robust_copies}
     # Through JSON once, so that it compares equal to what a reader gets back.
-    return json.loads(json.dumps({
+    return json.loads(json.dumps({**robust,
         "runs": config.runs, "views": config.views, "methods": list(config.methods),
         "models": list(config.models), "reconstruction_canopy": config.reconstruction_canopy,
         "detect_extent_px": list(config.detect_extent_px), "camera": config.camera,
@@ -211,6 +223,8 @@ def summary_markdown(config: StudyConfig, results: Sequence[RunResult],
             flown = np.array([r.methods[method].targets_seen_flown[-1] for r in results])
             lines.append(f"| {method} | {planned.mean():.1f} | {flown.mean():.1f} "
                          f"[{flown.min()}, {flown.max()}] | {(planned - flown).mean():.1f} |")
+    if config.robust is not None and results:
+        lines += ["", *_robust_table(config, results)]
     lines += ["", "Target pixels summed over all cameras and targets after "
               f"{config.views} added views (mean over runs):", ""]
     lines += ["| method | pixels |", "|---|---|"]
@@ -223,3 +237,43 @@ def summary_markdown(config: StudyConfig, results: Sequence[RunResult],
         seconds = sum(r.methods[method].seconds for r in results) / len(results)
         lines.append(f"| {method} | {seconds:.1f} |")
     return "\n".join(lines) + "\n"
+
+
+def _robust_table(config: StudyConfig, results: Sequence[RunResult]) -> list[str]:
+    """Plain against robust plans of each planned method: targets seen after N views as
+    planned and, with pose noise, as flown; and planning time."""
+    sigma_m, sigma_deg = config.robust
+    flown = config.pose_noise is not None
+    header = (f"Plain against robust plans (`--robust {sigma_m:g},{sigma_deg:g}`, "
+              f"{config.robust_copies} copies): targets seen after N added views, mean over "
+              "runs")
+    if flown:
+        header += (f", as planned and as flown with pose errors of {config.pose_noise[0]:g} m "
+                   f"and {config.pose_noise[1]:g} degrees; robust - plain as flown: mean "
+                   "[min, max] over runs")
+    columns = ["plain, planned", "robust, planned"]
+    if flown:
+        columns += ["plain, flown", "robust, flown", "robust - plain, flown"]
+    columns += ["plain s", "robust s"]
+    lines = [header + ":", "", "| method | N | " + " | ".join(columns) + " |",
+             "|---|---|" + "---|" * len(columns)]
+    for plain in results[0].methods:
+        method, model = method_of(plain)
+        robust = result_name(method, model, robust=True)
+        if method not in PLANNED_METHODS or robust not in results[0].methods:
+            continue
+        for views in summary_views(config.views)[1:]:
+            def seen(name: str, as_flown: bool = False, views: int = views) -> np.ndarray:
+                return np.array([(r.methods[name].targets_seen_flown if as_flown
+                                  else r.methods[name].targets_seen)[views] for r in results])
+
+            cells = [f"{seen(plain).mean():.1f}", f"{seen(robust).mean():.1f}"]
+            if flown:
+                gain = seen(robust, True) - seen(plain, True)
+                cells += [f"{seen(plain, True).mean():.1f}", f"{seen(robust, True).mean():.1f}",
+                          f"{gain.mean():+.1f} [{gain.min():+d}, {gain.max():+d}]"]
+            cells += [f"{np.mean([r.methods[name].seconds for r in results]):.1f}"
+                      for name in (plain, robust)]
+            lines.append(f"| {plain} | {views} | " + " | ".join(cells) + " |")
+    return lines
+

@@ -19,7 +19,13 @@ from nbvplan.report.figures import (
 )
 from nbvplan.sim.forest import Forest
 from nbvplan.sim.render import LABEL_RGB, render
-from nbvplan.sim.study import PLANNED_METHODS, RunResult, StudyConfig, method_of
+from nbvplan.sim.study import (
+    PLANNED_METHODS,
+    ROBUST_SUFFIX,
+    RunResult,
+    StudyConfig,
+    method_of,
+)
 
 
 def write_study_figures(out_dir: Path, config: StudyConfig, results: Sequence[RunResult],
@@ -45,7 +51,7 @@ def write_study_figures(out_dir: Path, config: StudyConfig, results: Sequence[Ru
                   f"Target pixels ({len(results)} forests, mean and min-max)")
     written.append(path)
     for method in methods:
-        if method_of(method)[0] not in PLANNED_METHODS:
+        if method_of(method)[0].removesuffix(ROBUST_SUFFIX) not in PLANNED_METHODS:
             continue
         steps = representative_steps(config.views)
         histories = {s: np.mean([np.asarray(r.methods[method].histories[s - 1])

@@ -18,18 +18,20 @@ import numpy as np
 
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.camera_presets import camera_preset
-from nbvplan.checks import check_choice, check_integer, check_numbers
+from nbvplan.checks import check_choice, check_integer
 from nbvplan.errors import InputError
 from nbvplan.ground import GroundModel, estimate_ground
 from nbvplan.optimize import EvolutionConfig
 from nbvplan.planner import (
     DEFAULT_AREA_MARGIN_M,
     DEFAULT_PITCH_RANGE_DEG,
+    DEFAULT_ROBUST_COPIES,
     PlannerConfig,
     default_bounds,
     plan_views,
 )
 from nbvplan.planning_scene import CanopyModel, planning_scene
+from nbvplan.pose_noise import check_pose_noise, perturbed_poses
 from nbvplan.scene import Scene
 from nbvplan.sim.baselines import oblique_grid_views, random_nadir_views, random_views
 from nbvplan.sim.forest import (
@@ -56,15 +58,20 @@ the ground estimated from it (:func:`nbvplan.ground.estimate_ground`) and its ca
 ``StudyConfig.reconstruction_canopy`` says. Detection is always judged in the true forest."""
 RECONSTRUCTION_SUFFIX = " on reconstruction"
 """A planned method's result name when it planned on the reconstruction."""
+ROBUST_SUFFIX = "-robust"
+"""A planned method's name when it planned robustly (``StudyConfig.robust``)."""
 
 
-def result_name(method: str, model: str) -> str:
-    """The name a method's results go under: the method itself on the truth."""
-    return method if model == "truth" else method + RECONSTRUCTION_SUFFIX
+def result_name(method: str, model: str, robust: bool = False) -> str:
+    """The name a method's results go under: the method itself on the truth, with
+    :data:`ROBUST_SUFFIX` when planned robustly (``visibility-robust on reconstruction``)."""
+    name = method + ROBUST_SUFFIX if robust else method
+    return name if model == "truth" else name + RECONSTRUCTION_SUFFIX
 
 
 def method_of(name: str) -> tuple[str, str]:
-    """(method, model) of a result name (the inverse of :func:`result_name`)."""
+    """(method, model) of a result name (the inverse of :func:`result_name`; a robust
+    method keeps its suffix: ``visibility-robust``)."""
     if name.endswith(RECONSTRUCTION_SUFFIX):
         return name.removesuffix(RECONSTRUCTION_SUFFIX), "reconstruction"
     return name, "truth"
@@ -85,8 +92,15 @@ class StudyConfig:
     nothing and run once)."""
     pose_noise: tuple[float, float] | None = None
     """(sigma_m, sigma_deg): also judge every method's views as a drone would fly them, each
-    pose off by :func:`perturbed_poses` (a consumer drone: about 1-3 m and 1-2 degrees); None:
-    only as planned."""
+    pose off by :func:`nbvplan.pose_noise.perturbed_poses` (a consumer drone: about 1-3 m and
+    1-2 degrees); None: only as planned."""
+    robust: tuple[float, float] | None = None
+    """(sigma_m, sigma_deg): also plan every planned method robustly
+    (``PlannerConfig.robust``), its results under the method's name with
+    :data:`ROBUST_SUFFIX`, from the same seed as the plain plan; with ``pose_noise`` both
+    are flown with the same errors. None: plain plans only."""
+    robust_copies: int = DEFAULT_ROBUST_COPIES
+    """Perturbed copies per candidate of the robust plans."""
     camera: str = "default"
     """The camera every view of the study flies: ``default`` (the simulator's 640 x 480,
     70 degrees) or a :data:`~nbvplan.camera_presets.PRESETS` name. A thermal preset renders the
@@ -136,8 +150,14 @@ class StudyConfig:
         if self.camera != "default":
             camera_preset(self.camera)
         if self.pose_noise is not None:
-            sigma_m, sigma_deg = check_numbers("pose_noise", self.pose_noise, 2, 0.0, 100.0)
-            object.__setattr__(self, "pose_noise", (sigma_m, sigma_deg))
+            object.__setattr__(self, "pose_noise", check_pose_noise("pose_noise",
+                                                                    self.pose_noise))
+        if self.robust is not None:
+            object.__setattr__(self, "robust", check_pose_noise("robust", self.robust))
+            if not any(m in PLANNED_METHODS for m in self.methods):
+                raise InputError("", "robust", "needs a planned method ("
+                                 f"{', '.join(PLANNED_METHODS)})")
+        check_integer("robust_copies", self.robust_copies, 1, 1000)
         extents = self.detect_extent_px
         if (not isinstance(extents, tuple) or not extents
                 or tuple(sorted(set(extents))) != extents):
@@ -249,21 +269,28 @@ def run_once(config: StudyConfig, run: int, n_threads: int | None = 1,
         model_bounds = (bounds if model == "truth" else
                         default_bounds(scene, area_m=area, pitch_range_deg=config.pitch_range_deg,
                                        ground=ground))
-        for method in config.methods:
-            if method not in PLANNED_METHODS and model != config.models[0]:
-                continue  # baselines plan on nothing: once is enough
-            name = result_name(method, model) if method in PLANNED_METHODS else method
+        # Baselines plan on nothing: once is enough.
+        variants = [(method, False) for method in config.methods
+                    if method in PLANNED_METHODS or model == config.models[0]]
+        if config.robust is not None:
+            variants += [(method, True) for method in config.methods
+                         if method in PLANNED_METHODS]
+        for method, robust in variants:
+            name = (result_name(method, model, robust) if method in PLANNED_METHODS
+                    else method)
             method_start = time.perf_counter()
-            # Every model's search of a method starts from the same seed.
+            # Every model's search of a method, plain or robust, starts from the same seed.
             rng = np.random.default_rng(method_seeds[method])
             fitness: tuple[float, ...] = ()
             histories: tuple = ()
             if method in PLANNED_METHODS:
                 kind, roi = PLANNED_METHODS[method]
+                planner = PlannerConfig(fitness=kind, evolution=config.evolution,
+                                        n_threads=n_threads, exact=config.exact,
+                                        robust=config.robust if robust else None,
+                                        robust_copies=config.robust_copies)
                 plan = plan_views(scene, initial, intrinsics, config.views, model_bounds, rng,
-                                  PlannerConfig(fitness=kind, evolution=config.evolution,
-                                                n_threads=n_threads, exact=config.exact),
-                                  roi=roi,
+                                  planner, roi=roi,
                                   on_view=None if on_view is None else
                                   (lambda view, name=name: on_view(name, view.step)))
                 cameras = [view.camera for view in plan.views]
@@ -346,34 +373,6 @@ def cumulative_detection(initial_pixels: np.ndarray, added_pixels: np.ndarray
         seen_counts.append(int(seen.sum()))
         pixel_counts.append(total)
     return tuple(seen_counts), tuple(pixel_counts)
-
-
-VERTICAL_NOISE_SHARE = 0.5
-"""The vertical position error's standard deviation as a share of the horizontal one: a
-barometer holds height better than GNSS holds position."""
-
-
-def perturbed_poses(cameras: Sequence[Camera], noise: np.ndarray, sigma_m: float,
-                    sigma_deg: float) -> list[Camera]:
-    """The poses a drone flies when told ``cameras``: the noise model of the pose-error study.
-
-    Each camera's position is off by independent Gaussian errors of ``sigma_m`` along x and y
-    and ``VERTICAL_NOISE_SHARE * sigma_m`` along z, its gimbal pitch and its heading by
-    ``sigma_deg`` each (pitch clipped to [-90, 90]); roll stays 0.
-
-    Parameters
-    ----------
-    noise : (>= len(cameras), 5) standard normal draws, one row per camera:
-        x, y, z, pitch, yaw
-    """
-    flown = []
-    for camera, row in zip(cameras, np.asarray(noise), strict=False):
-        offset = np.array([row[0], row[1], VERTICAL_NOISE_SHARE * row[2]]) * sigma_m
-        pitch = float(np.clip(camera.pitch_deg + sigma_deg * row[3], -90.0, 90.0))
-        yaw = float((camera.yaw_deg + sigma_deg * row[4]) % 360.0)
-        flown.append(Camera(np.add(camera.position_m, offset), pitch, yaw, camera.intrinsics,
-                            camera.name))
-    return flown
 
 
 def cumulative_extent_detection(initial_extents: np.ndarray, added_extents: np.ndarray,
