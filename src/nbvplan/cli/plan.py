@@ -35,6 +35,8 @@ from nbvplan.cli.common import (
     PresetOption,
     PViewOption,
     ResumeOption,
+    RobustCopiesOption,
+    RobustOption,
     Roi,
     SegmentsOption,
     ThreadsOption,
@@ -145,6 +147,8 @@ def plan(
         "--search-vertices", help="Vertices the default search scores candidates on; 0 = "
         "every vertex (about 1.6x slower on the default forest, nearer --exact where large "
         "dense crowns make the sample noisy).")] = PLAN_DEFAULTS.search_vertices,
+    robust: RobustOption = None,
+    robust_copies: RobustCopiesOption = PLAN_DEFAULTS.robust_copies,
     resume: ResumeOption = False,
     seed: Annotated[int, typer.Option("--seed", help="Random seed; the same seed gives the "
                                                      "same plan.")] = PLAN_DEFAULTS.seed,
@@ -168,6 +172,7 @@ def plan(
             pitch_range_deg=parse_numbers(pitch_range, 2, "--pitch-range"), roi=roi.value,
             model=scene_model(ground, canopy), evolution=evolution, exact=exact,
             search_vertices=search_vertices, n_threads=threads, seed=seed, segments=segments,
+            robust=parse_numbers(robust, 2, "--robust"), robust_copies=robust_copies,
             camera=camera, ground_cells=GroundOptions(cell_m=cell, p_view=p_view))
     source = camera_source(cameras, camera_model, origin, crs, offset, camera)
     with LazyProgress() as progress, warnings_as_lines():

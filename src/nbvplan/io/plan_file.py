@@ -3,7 +3,9 @@
 ``plan.json`` is an ordinary camera file: the cameras that were already placed (as they came
 in), then the planned ones with ``role: planned``, ``step`` and ``fitness``, plus per-view numbers
 as extra keys (``n_seen``, ``n_newly_seen``, ``n_evaluations`` and the search ``history`` as
-[max, mean] per generation), so a plan can be fed back to plan more views.
+[max, mean] per generation; for a robust plan ``robust``: its ``sigma_m``, ``sigma_deg``,
+``copies`` and the view's ``mean_fitness`` over them), so a plan can be fed back to plan more
+views.
 """
 
 from __future__ import annotations
@@ -21,12 +23,18 @@ from nbvplan.optimize import GenerationStats
 from nbvplan.planner import Plan, PlannedView
 
 
-def planned_record(view: PlannedView) -> CameraRecord:
-    """The camera-file record of one planned view."""
-    extra = {"n_seen": view.n_seen, "n_newly_seen": view.n_newly_seen,
-             "n_evaluations": view.n_evaluations}
+def planned_record(view: PlannedView, robust: tuple[float, float, int] | None = None
+                   ) -> CameraRecord:
+    """The camera-file record of one planned view; ``robust``: (sigma_m, sigma_deg, copies)
+    of a robust plan."""
+    extra: dict = {"n_seen": view.n_seen, "n_newly_seen": view.n_newly_seen,
+                   "n_evaluations": view.n_evaluations}
     if view.history:
         extra["history"] = [[g.max_fitness, g.mean_fitness] for g in view.history]
+    if robust is not None and view.robust_fitness is not None:
+        sigma_m, sigma_deg, copies = robust
+        extra["robust"] = {"sigma_m": sigma_m, "sigma_deg": sigma_deg, "copies": copies,
+                           "mean_fitness": view.robust_fitness}
     return CameraRecord(camera=view.camera, role="planned", step=view.step,
                         fitness=view.fitness, extra=extra)
 
@@ -41,24 +49,27 @@ def planned_view(record: CameraRecord, source: str = "") -> PlannedView:
         history = tuple(GenerationStats(generation, float(best), float(mean))
                         for generation, (best, mean) in enumerate(extra.get("history", ())))
         counts = {key: int(extra[key]) for key in ("n_seen", "n_newly_seen", "n_evaluations")}
+        robust = extra.get("robust")
+        robust_fitness = None if robust is None else float(robust["mean_fitness"])
     except (KeyError, TypeError, ValueError) as exc:
         raise InputError(source, f"{where}.extra", f"lacks the planner's numbers ({exc})"
                          ) from None
     return PlannedView(step=record.step, camera=record.camera, fitness=record.fitness,
-                       history=history, **counts)
+                       history=history, robust_fitness=robust_fitness, **counts)
 
 
 def plan_camera_file(views: Sequence[PlannedView], intrinsics: Intrinsics,
-                     placed: Sequence[CameraRecord], frame: MeshFrame | GeoOrigin | None = None
-                     ) -> CameraFile:
+                     placed: Sequence[CameraRecord], frame: MeshFrame | GeoOrigin | None = None,
+                     robust: tuple[float, float, int] | None = None) -> CameraFile:
     """The camera file of a plan: the cameras placed before it, kept as they were (roles,
     steps, extra keys), then its planned views (all of them, or the first few of an
     unfinished plan), with the mesh frame they are in (a GeoOrigin: local ENU about it), so
-    that ``export`` finds it."""
+    that ``export`` finds it. ``robust``: (sigma_m, sigma_deg, copies) of a robust plan,
+    recorded with each view."""
     if isinstance(frame, GeoOrigin):
         frame = MeshFrame.enu(frame)
     return CameraFile(intrinsics=intrinsics,
-                      cameras=(*placed, *(planned_record(view) for view in views)),
+                      cameras=(*placed, *(planned_record(view, robust) for view in views)),
                       frame=frame)
 
 

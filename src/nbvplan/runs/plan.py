@@ -28,6 +28,7 @@ from nbvplan.planner import (
     DEFAULT_AREA_MARGIN_M,
     DEFAULT_CLEARANCE_M,
     DEFAULT_PITCH_RANGE_DEG,
+    DEFAULT_ROBUST_COPIES,
     DEFAULT_SEARCH_VERTICES,
     ROI_KINDS,
     Plan,
@@ -90,6 +91,11 @@ class PlanOptions:
     search_vertices: int = DEFAULT_SEARCH_VERTICES
     """Vertices the default search scores candidates on (0: every vertex of the region, from
     the depth table; slower, nearer the exact search on large dense crowns)."""
+    robust: tuple[float, float] | None = None
+    """(sigma_m, sigma_deg): score each candidate by its mean fitness over ``robust_copies``
+    perturbed copies of its pose (``PlannerConfig.robust``); None: as it is."""
+    robust_copies: int = DEFAULT_ROBUST_COPIES
+    """Perturbed copies per candidate with ``robust``."""
     camera: str | None = None
     """The camera that takes the planned photos: a :data:`~nbvplan.camera_presets.PRESETS`
     name; None: the camera file's intrinsics."""
@@ -122,6 +128,7 @@ class PlanOptions:
                                  f"the limit of {self.max_agl_m:g} m (--max-agl)")
         if self.n_threads is not None:
             check_integer("n_threads", self.n_threads, 1)
+        self.planner_config()  # checks robust and robust_copies
         # The ranges themselves are checked before anything is loaded.
         area = self.area_m
         SearchBounds(x_m=area[0::2] if area else (0, 1), y_m=area[1::2] if area else (0, 1),
@@ -129,7 +136,12 @@ class PlanOptions:
 
     def planner_config(self) -> PlannerConfig:
         return PlannerConfig(fitness=self.fitness, n_threads=self.n_threads, exact=self.exact,
-                             evolution=self.evolution, search_vertices=self.search_vertices)
+                             evolution=self.evolution, search_vertices=self.search_vertices,
+                             robust=self.robust, robust_copies=self.robust_copies)
+
+    def robust_record(self) -> tuple[float, float, int] | None:
+        """(sigma_m, sigma_deg, copies) of a robust plan, as plan.json records them."""
+        return None if self.robust is None else (*self.robust, self.robust_copies)
 
     def fingerprint_options(self) -> dict:
         """The options that change the plan, as JSON types (threads do not)."""
@@ -142,6 +154,8 @@ class PlanOptions:
                 "generations": self.evolution.generations, "roi": self.roi,
                 "exact": self.exact, "search_vertices": self.search_vertices, "seed": self.seed,
                 "camera": self.camera,
+                # Only where set: plans made before --robust existed still resume.
+                **({} if self.robust is None else {"robust": list(self.robust_record())}),
                 **self.model.fingerprint_options()}
 
 
@@ -208,7 +222,7 @@ def run_plan(mesh: Path, cameras: CameraSource, options: PlanOptions, out: Path,
     rng = np.random.default_rng(options.seed)
     done = resume_views(out_dir, "plan", fingerprint, rng, names) if resume else []
     progress = PlanProgress(out_dir, "plan", fingerprint, camera_file, placed, done,
-                            options.views, rng)
+                            options.views, rng, options.robust_record())
 
     def on_view(view: PlannedView) -> None:
         progress.save(view)
@@ -221,7 +235,7 @@ def run_plan(mesh: Path, cameras: CameraSource, options: PlanOptions, out: Path,
                       options.views, bounds, rng, options.planner_config(), roi=options.roi,
                       on_view=on_view, on_generation=listener.generation,
                       first_step=first_step, view_names=names, done=done)
-    written = write_plan_outputs(out_dir, plan, camera_file, placed)
+    written = write_plan_outputs(out_dir, plan, camera_file, placed, options.robust_record())
     if segments is not None:
         written += write_plan_segments(out_dir, segments, inputs.scene,
                                        [r.camera for r in placed],
@@ -232,13 +246,15 @@ def run_plan(mesh: Path, cameras: CameraSource, options: PlanOptions, out: Path,
 
 
 def write_plan_outputs(out_dir: Path, plan: Plan, camera_file: CameraFile,
-                       placed: list[CameraRecord]) -> tuple[Path, ...]:
+                       placed: list[CameraRecord],
+                       robust: tuple[float, float, int] | None = None) -> tuple[Path, ...]:
     """plan.json and, for the evolutionary search, convergence.png (first, middle and last
-    view's max and mean fitness per generation)."""
+    view's max and mean fitness per generation); ``robust`` as :func:`plan_camera_file`
+    takes it."""
     from nbvplan.report.figures import convergence_figure, representative_steps
 
     write_camera_file(out_dir / PLAN_NAME, plan_camera_file(
-        plan.views, camera_file.intrinsics, placed, camera_file.frame))
+        plan.views, camera_file.intrinsics, placed, camera_file.frame, robust))
     written = [out_dir / PLAN_NAME]
     if plan.views and plan.views[0].history:
         by_step = {view.step: view for view in plan.views}

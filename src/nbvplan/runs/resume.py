@@ -45,17 +45,20 @@ class PlanProgress:
 
     def __init__(self, out_dir: Path, command: str, fingerprint: str, camera_file: CameraFile,
                  placed: Sequence[CameraRecord], done: Sequence[PlannedView], total: int,
-                 rng: np.random.Generator | None = None):
+                 rng: np.random.Generator | None = None,
+                 robust: tuple[float, float, int] | None = None):
         self.out_dir, self.command, self.fingerprint = out_dir, command, fingerprint
         self.camera_file, self.placed = camera_file, list(placed)
         self.finished = list(done)
         self.total = total
         self.rng = rng
+        self.robust = robust
 
     def save(self, view: PlannedView) -> None:
         self.finished.append(view)
         write_camera_file(self.out_dir / PLAN_NAME, plan_camera_file(
-            self.finished, self.camera_file.intrinsics, self.placed, self.camera_file.frame))
+            self.finished, self.camera_file.intrinsics, self.placed, self.camera_file.frame,
+            self.robust))
         state: dict = {"views": [v.camera.name for v in self.finished]}
         if self.rng is not None:
             state["rng"] = rng_state(self.rng)
