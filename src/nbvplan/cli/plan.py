@@ -37,6 +37,8 @@ from nbvplan.cli.common import (
     PriorRingsOption,
     PViewOption,
     ResumeOption,
+    RobustCopiesOption,
+    RobustOption,
     Roi,
     SegmentsOption,
     ThreadsOption,
@@ -150,6 +152,8 @@ def plan(
         "--search-vertices", help="Vertices the default search scores candidates on; 0 = "
         "every vertex (about 1.6x slower on the default forest, nearer --exact where large "
         "dense crowns make the sample noisy).")] = PLAN_DEFAULTS.search_vertices,
+    robust: RobustOption = None,
+    robust_copies: RobustCopiesOption = PLAN_DEFAULTS.robust_copies,
     resume: ResumeOption = False,
     seed: Annotated[int, typer.Option("--seed", help="Random seed; the same seed gives the "
                                                      "same plan.")] = PLAN_DEFAULTS.seed,
@@ -174,7 +178,8 @@ def plan(
             model=scene_model(ground, canopy), evolution=evolution, exact=exact,
             search_vertices=search_vertices, n_threads=threads, seed=seed, segments=segments,
             camera=camera, ground_cells=GroundOptions(cell_m=cell, p_view=p_view),
-            prior=prior_options(prior, prior_rings))
+            prior=prior_options(prior, prior_rings),
+            robust=parse_numbers(robust, 2, "--robust"), robust_copies=robust_copies)
     source = camera_source(cameras, camera_model, origin, crs, offset, camera)
     with LazyProgress() as progress, warnings_as_lines():
         run = run_plan(mesh, source, options, out, resume,

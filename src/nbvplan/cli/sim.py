@@ -27,6 +27,7 @@ from nbvplan.cli.common import (
     MeshArgument,
     OutFolderOption,
     ResumeOption,
+    RobustCopiesOption,
     camera_source,
     console,
     handles_input_errors,
@@ -256,6 +257,11 @@ def simulate(
     area_size: Annotated[str, typer.Option(
         "--area-size", help="W,D: the forest's area in metres (the 6 x 6 nadir grid spreads "
         "over it).")] = ",".join(f"{v:g}" for v in FOREST_DEFAULTS.area_size_m),
+    robust: Annotated[str | None, typer.Option(
+        "--robust", help="SIGMA_M,SIGMA_DEG: also plan every planned method robustly (as plan "
+        "--robust does), its results as METHOD-robust beside the plain ones, from the same "
+        "seed; with --pose-noise both are flown with the same errors.")] = None,
+    robust_copies: RobustCopiesOption = STUDY_DEFAULTS.robust_copies,
     trees_per_ha: TreesOption = FOREST_DEFAULTS.trees_per_hectare,
     relief: ReliefOption = FOREST_DEFAULTS.terrain_relief_m,
     crowns: CrownsOption = Crowns.mixed,
@@ -291,7 +297,8 @@ def simulate(
             models=_parse_list(model), reconstruction_canopy=canopy, forest=forest_config,
             detect_extent_px=_parse_extents(detect_extent), camera=camera,
             pose_noise=parse_numbers(pose_noise, 2, "--pose-noise"),
-            prior_rings_m=parse_numbers(prior_rings, 4, "--prior-rings"))
+            prior_rings_m=parse_numbers(prior_rings, 4, "--prior-rings"),
+            robust=parse_numbers(robust, 2, "--robust"), robust_copies=robust_copies)
         if jobs is not None:
             check_integer("jobs", jobs, 1)
     command = "nbvplan simulate " + " ".join(a for a in sys.argv[2:] if a != "--resume") \
