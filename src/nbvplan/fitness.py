@@ -11,10 +11,23 @@ Geometry fitness (D-optimal)  J_d(C) = sum_i log det(I_i + w_i(C) A_Ci^T A_Ci + 
   ``eps`` (in px^2/m^2) is our one deviation. With the default eps = 1 an unseen vertex
   contributes log det(Id) = 0.
 
-Lost-person prior (:mod:`nbvplan.prior`): with per-vertex weights w_i (mean 1 over the
-region), each vertex's term counts w_i times: J_v = sum_i w_i alpha_i w_i(C) and
-J_d = sum_i w_i log det(...). :class:`CoverageState` is the one place that applies them, for
-the exact scores, the depth-table kernels and every re-scoring alike.
+Lost-person prior (:mod:`nbvplan.prior`): per-vertex weights w_i (mean 1 over the region),
+discounted by how often the vertex was already seen (:class:`PriorDiscount`):
+
+- ``detection`` (the default; search theory, Koopman): a view that sees a vertex finds a person
+  lying there with probability p (``p_view``, the probability-of-detection model of
+  :mod:`nbvplan.segments`), so after m_i views the person is still undetected there with
+  probability (1 - p)^m_i and a new view's expected gain in probability of success is
+  sum_{i seen} P_i (1 - p)^m_i p. J_v = sum_i w_i (1 - p)^m_i w_i(C) (the constant p dropped):
+  alpha(m) is replaced by (1 - p)^m. J_d weights each vertex's log-det gain by the same
+  w_i (1 - p)^m_i: geometry is worth as much as the probability still to be found there.
+- ``alpha``: J_v = sum_i w_i alpha_i w_i(C), J_d = sum_i w_i (log-det gain): the paper's alpha
+  with the prior as a plain factor (it re-views the likely area: alpha(1) = 0.98).
+
+Without a prior both are the paper's criteria. J_d of the placed views (``total_log_det``) is
+the sum of the gains each placed view scored, so a placed view's score is the next baseline.
+:class:`CoverageState` is the one place that forms these weights, for the exact scores, the
+depth-table kernels and every re-scoring alike.
 
 Both states are updated in place when a view is placed, never recomputed from all cameras.
 """
@@ -27,9 +40,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from nbvplan.camera import Camera, Intrinsics
+from nbvplan.checks import check_choice, check_number
 from nbvplan.errors import InputError
+from nbvplan.segments import DEFAULT_P_VIEW
 
 FITNESS_KINDS = ("visibility", "geometry")
+PRIOR_DISCOUNTS = ("detection", "alpha")
+"""How a prior-weighted vertex's term shrinks with the views that already saw it."""
 
 
 @dataclass(frozen=True)
@@ -51,6 +68,29 @@ class VisibilityWeights:
         """(N,) float64 weights in (0, 1) for (N,) view counts."""
         return (1.0 - np.tanh(self.slope * (np.asarray(view_counts, dtype=np.float64)
                                             - self.threshold))) / 2.0
+
+
+@dataclass(frozen=True)
+class PriorDiscount:
+    """How a vertex's prior weight w_i is discounted by the m_i views that already saw it
+    (only with a lost-person prior; see the module docstring)."""
+
+    kind: str = "detection"
+    """``detection``: w_i (1 - p_view)^m_i on J_v's and J_d's terms; ``alpha``: w_i alpha(m_i)
+    on J_v's, w_i on J_d's."""
+    p_view: float = DEFAULT_P_VIEW
+    """Probability that one view seeing a vertex detects a person there (``detection``): the
+    POD model of :func:`nbvplan.segments.probability_of_detection`."""
+
+    def __post_init__(self) -> None:
+        check_choice("prior_discount", self.kind, PRIOR_DISCOUNTS)
+        object.__setattr__(self, "p_view", check_number("p_view", self.p_view, 0.0, 1.0,
+                                                        low_open=True))
+
+    def undetected(self, view_counts: np.ndarray) -> np.ndarray:
+        """(N,) float64 (1 - p_view)^m: the chance a person at a vertex seen m times is still
+        undetected."""
+        return (1.0 - self.p_view) ** np.asarray(view_counts, dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -121,13 +161,17 @@ class CoverageState:
     vertex_weight : (N,) float >= 0, optional: the lost-person prior's weight w_i of each
         vertex (:func:`nbvplan.prior.vertex_weights`), multiplying its J_v and J_d terms;
         None: every vertex weighs 1
+    discount : how the prior's weights shrink with the views that saw a vertex (with
+        ``vertex_weight`` only; the default :class:`PriorDiscount`: detection)
     """
 
     def __init__(self, points_w: np.ndarray, weights: VisibilityWeights | None = None,
-                 prior: GeometryPrior | None = None, vertex_weight: np.ndarray | None = None):
+                 prior: GeometryPrior | None = None, vertex_weight: np.ndarray | None = None,
+                 discount: PriorDiscount | None = None):
         self.points_w = np.asarray(points_w, dtype=np.float64)
         self.weights = weights or VisibilityWeights()
         self.prior = prior or GeometryPrior()
+        self.discount = discount or PriorDiscount()
         n = len(self.points_w)
         self.vertex_weight = None
         """(N,) float64 w_i, or None (all 1: the sums are then taken without it, as before)."""
@@ -137,36 +181,55 @@ class CoverageState:
                     or (vertex_weight < 0).any():
                 raise InputError("", "vertex_weight", f"must be {n} finite weights >= 0")
             self.vertex_weight = vertex_weight
+        self._detection = vertex_weight is not None and self.discount.kind == "detection"
         # The kernels always multiply; by 1.0 (exact) without a prior.
         self._kernel_weight = (np.ones(n) if vertex_weight is None else self.vertex_weight)
         self.view_counts = np.zeros(n, dtype=np.int64)
         """(N,) int64: m_i."""
         self.information = np.zeros((n, 6), dtype=np.float64)
         """(N, 6) float64 packed I_i, px^2/m^2."""
-        self.alpha = self.weights.alpha(self.view_counts)
-        """(N,) float64: alpha(m_i), kept current."""
+        self.alpha = self._discount(self.view_counts)
+        """(N,) float64, kept current: J_v's discount of each vertex, alpha(m_i), or
+        (1 - p_view)^m_i with a prior and the detection discount."""
+        self.gain_weight = self._kernel_weight * self._gain_discount(self.view_counts)
+        """(N,) float64, kept current: what multiplies each vertex's log-det gain in J_d: 1
+        without a prior, w_i (alpha discount), w_i (1 - p_view)^m_i (detection)."""
         self.log_det = np.zeros(n, dtype=np.float64) + 3.0 * math.log(self.prior.eps)
         """(N,) float64: log det(I_i + eps Id), kept current."""
-        self.total_log_det = self._weighted_sum(self.log_det)
-        """sum_i w_i log det(I_i + eps Id): J_d of the placed views."""
+        self.total_log_det = self._weighted_sum(self.log_det, self.gain_weight)
+        """J_d of the placed views: sum_i w_i log det(I_i + eps Id) at the start, plus each
+        placed view's weighted gains (the same sum, but under the detection discount)."""
         self._workspace: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def _discount(self, view_counts: np.ndarray) -> np.ndarray:
+        """J_v's per-vertex discount of ``view_counts``: the one place it is formed."""
+        if self._detection:
+            return self.discount.undetected(view_counts)
+        return self.weights.alpha(view_counts)
+
+    def _gain_discount(self, view_counts: np.ndarray) -> np.ndarray | float:
+        """J_d's per-vertex discount of the prior weight: (1 - p)^m (detection), else 1."""
+        return self.discount.undetected(view_counts) if self._detection else 1.0
 
     def add_view(self, camera: Camera, visible: np.ndarray) -> None:
         """Place ``camera``, which sees the vertices ``visible`` ((V,) int indices)."""
         visible = np.asarray(visible, dtype=np.int64)
         self.view_counts[visible] += 1
-        self.alpha[visible] = self.weights.alpha(self.view_counts[visible])
+        self.alpha[visible] = self._discount(self.view_counts[visible])
         self.information[visible] += information_terms(camera, self.points_w[visible])
         new_log_det = log_det_packed(self.information[visible], self.prior.eps)
-        self.total_log_det += self._weighted_sum(new_log_det - self.log_det[visible], visible)
+        # The gains count with the weights they were scored with (before this view).
+        self.total_log_det += self._weighted_sum(new_log_det - self.log_det[visible],
+                                                 self.gain_weight[visible])
         self.log_det[visible] = new_log_det
+        self.gain_weight[visible] = (self._kernel_weight[visible]
+                                     * self._gain_discount(self.view_counts[visible]))
 
-    def _weighted_sum(self, terms: np.ndarray, index: np.ndarray | None = None,
+    def _weighted_sum(self, terms: np.ndarray, prior: np.ndarray | None,
                       weights: np.ndarray | None = None) -> float:
-        """sum_k w_index[k] terms[k] (times ``weights[k]``, visibility probabilities, where
-        given): the one place the prior weights a sum. ``index`` None: all vertices."""
+        """sum_k prior[k] terms[k] (times ``weights[k]``, visibility probabilities, where
+        given); ``prior`` None without a prior (the sum then taken as before)."""
         if self.vertex_weight is not None:
-            prior = self.vertex_weight if index is None else self.vertex_weight[index]
             weights = prior if weights is None else prior * weights
         if weights is None:
             return float(terms.sum())
@@ -179,7 +242,7 @@ class CoverageState:
         ``weights`` ((V,) in [0, 1]) are visibility probabilities where visibility is only
         estimated (the depth table); None means every listed vertex is seen.
         """
-        return self._weighted_sum(self.alpha[visible], visible, weights)
+        return self._weighted_sum(self.alpha[visible], self._kernel_weight[visible], weights)
 
     def geometry_fitness(self, camera: Camera, visible: np.ndarray,
                          weights: np.ndarray | None = None) -> float:
@@ -192,7 +255,8 @@ class CoverageState:
         gained = log_det_packed(self.information[visible]
                                 + information_terms(camera, self.points_w[visible]),
                                 self.prior.eps) - self.log_det[visible]
-        return self.total_log_det + self._weighted_sum(gained, visible, weights)
+        return self.total_log_det + self._weighted_sum(gained, self.gain_weight[visible],
+                                                       weights)
 
     def table_fitness(self, kind: str, camera: Camera, visibility, table,
                       state_index: np.ndarray | None = None) -> float:
@@ -273,8 +337,9 @@ class CoverageState:
         out = np.zeros(len(centres))
 
         n_rows = len(table_rows)
-        arguments = (self.alpha, self._kernel_weight, self.information, self.log_det,
-                     intrinsics.focal_px, self.prior.eps)
+        arguments = (self.alpha,
+                     self._kernel_weight if kind == "visibility" else self.gain_weight,
+                     self.information, self.log_det, intrinsics.focal_px, self.prior.eps)
 
         def score(item):
             index, part = item

@@ -56,8 +56,9 @@ def table_fitness_batch(points, subset_index, table_rows, cell_start, cell_stop,
     depth_of_code : (256,) float64 metres each code stands for (visibility.DEPTH_OF_CODE)
     grid : G
     kind : VISIBILITY or GEOMETRY
-    alpha : (S,) J_v weights alpha(m_i); weight : (S,) prior weights w_i, multiplying each
-        vertex's J_v or J_d term (ones without a prior); information : (S, 6) packed I_i;
+    alpha : (S,) J_v discounts (alpha(m_i), or (1 - p)^m_i); weight : (S,) what multiplies
+        each vertex's J_v or J_d term (CoverageState forms both: ones without a prior, w_i,
+        or for J_d w_i (1 - p)^m_i); information : (S, 6) packed I_i;
         log_det : (S,) log det(I_i + eps)
     focal : focal length in pixels; eps : J_d prior
     out : (P,) float64, written: the J_v sum or the J_d gain over the placed views, of the

@@ -17,7 +17,13 @@ from nbvplan.altitude import DEFAULT_CLEARANCE_RADIUS_M, DEFAULT_MAX_AGL_M, terr
 from nbvplan.camera import Camera, Intrinsics, rotation_cam_from_world
 from nbvplan.checks import check_choice, check_integer, check_interval, check_number
 from nbvplan.errors import InputError
-from nbvplan.fitness import FITNESS_KINDS, CoverageState, GeometryPrior, VisibilityWeights
+from nbvplan.fitness import (
+    FITNESS_KINDS,
+    CoverageState,
+    GeometryPrior,
+    PriorDiscount,
+    VisibilityWeights,
+)
 from nbvplan.ground import GroundModel
 from nbvplan.optimize import EvolutionConfig, GenerationStats, SearchBounds, evolve
 from nbvplan.prior import vertex_weights
@@ -63,6 +69,8 @@ class PlannerConfig:
     """alpha(m) of J_v."""
     prior: GeometryPrior = field(default_factory=GeometryPrior)
     """The log-det prior of J_d."""
+    prior_discount: PriorDiscount = field(default_factory=PriorDiscount)
+    """With a lost-person prior: how a vertex's weight shrinks with the views that saw it."""
     evolution: EvolutionConfig = field(default_factory=EvolutionConfig)
     """Settings of the evolutionary search (ignored by brute force)."""
     segment_epsilon: float = DEFAULT_SEGMENT_EPSILON
@@ -255,7 +263,7 @@ class _GreedyState:
                                  f"({scene.n_vertices}), got shape {prior.shape}")
             weight = vertex_weights(prior[self.visibility.vertex_ids])
         self.coverage = CoverageState(self.visibility.points_w, config.weights, config.prior,
-                                      weight)
+                                      weight, config.prior_discount)
         self.initial = tuple(initial)
         for camera, seen in zip(self.initial, self.visibility.visible_batch(self.initial),
                                 strict=True):

@@ -27,7 +27,7 @@ from rich.table import Table
 
 from nbvplan.checks import check_integer
 from nbvplan.errors import InputError
-from nbvplan.fitness import FITNESS_KINDS
+from nbvplan.fitness import FITNESS_KINDS, PRIOR_DISCOUNTS
 from nbvplan.planner import ROI_KINDS
 from nbvplan.runs.inputs import CANOPY_KINDS, SceneModel
 
@@ -38,6 +38,7 @@ out_console = Console()
 # The choices are the core's: one list of fitness kinds and of regions of interest.
 Fitness = StrEnum("Fitness", {kind: kind for kind in FITNESS_KINDS})
 Roi = StrEnum("Roi", {kind: kind for kind in ROI_KINDS})
+PriorDiscountKind = StrEnum("PriorDiscountKind", {kind: kind for kind in PRIOR_DISCOUNTS})
 Canopy = StrEnum("Canopy", {kind: kind for kind in CANOPY_KINDS})
 
 
@@ -283,12 +284,14 @@ def scene_model(ground: str, canopy: Canopy) -> SceneModel:
         return SceneModel(ground=ground, canopy=canopy.value)
 
 
-def prior_options(prior: str | None, rings: str | None):
-    """The lost-person prior of --prior and --prior-rings."""
+def prior_options(prior: str | None, rings: str | None,
+                  discount: PriorDiscountKind | str = PRIOR_DISCOUNTS[0]):
+    """The lost-person prior of --prior, --prior-rings and --prior-discount."""
     from nbvplan.runs.prior import PriorOptions
 
     with option_errors():
-        return PriorOptions(prior=prior, prior_rings_m=parse_numbers(rings, 4, "--prior-rings"))
+        return PriorOptions(prior=prior, prior_rings_m=parse_numbers(rings, 4, "--prior-rings"),
+                            discount=str(discount))
 
 
 PriorOption = Annotated[str | None, typer.Option(
@@ -301,6 +304,14 @@ PriorRingsOption = Annotated[str | None, typer.Option(
     "95 % of lost persons of the subject's category are found (lost-person behaviour "
     "statistics, e.g. Koester's ISRID tables); 25 % of the prior in each ring, the last 5 % "
     "out to 2 x R95.")]
+
+
+PriorDiscountOption = Annotated[PriorDiscountKind, typer.Option(
+    "--prior-discount", help="With a prior: how a vertex's prior weight shrinks with the views "
+    "that already saw it. detection (search theory): w (1 - p_view)^m, the probability the "
+    "person there is still undetected after m views (--p-view), on J_v's and J_d's terms; "
+    "alpha: w alpha(m) on J_v's terms (the paper's alpha, which discounts repeat looks "
+    "little), w on J_d's.")]
 
 
 PresetOption = Annotated[str | None, typer.Option(
@@ -325,4 +336,5 @@ CellOption = Annotated[float, typer.Option(
     "--cell", help="Ground cell side of the GIS layers and the segment table, metres.")]
 PViewOption = Annotated[float, typer.Option(
     "--p-view", help="Probability that one camera seeing a ground cell finds a person there; "
-    "a cell seen by k cameras has POD 1 - (1 - p_view)^k.")]
+    "a cell seen by k cameras has POD 1 - (1 - p_view)^k. With --prior and --prior-discount "
+    "detection it also sets how fast the planner discounts an already seen vertex.")]

@@ -33,6 +33,8 @@ from nbvplan.cli.common import (
     OutFolderOption,
     PlacedCamerasOption,
     PresetOption,
+    PriorDiscountKind,
+    PriorDiscountOption,
     PriorOption,
     PriorRingsOption,
     PViewOption,
@@ -106,6 +108,7 @@ def plan(
     p_view: PViewOption = PLAN_DEFAULTS.ground_cells.p_view,
     prior: PriorOption = PLAN_DEFAULTS.prior.prior,
     prior_rings: PriorRingsOption = None,
+    prior_discount: PriorDiscountOption = PriorDiscountKind[PLAN_DEFAULTS.prior.discount],
     views: Annotated[int, typer.Option("--views", help="How many next best views to "
                                                        "plan.")] = PLAN_DEFAULTS.views,
     fitness: Annotated[Fitness, typer.Option(
@@ -174,7 +177,7 @@ def plan(
             model=scene_model(ground, canopy), evolution=evolution, exact=exact,
             search_vertices=search_vertices, n_threads=threads, seed=seed, segments=segments,
             camera=camera, ground_cells=GroundOptions(cell_m=cell, p_view=p_view),
-            prior=prior_options(prior, prior_rings))
+            prior=prior_options(prior, prior_rings, prior_discount))
     source = camera_source(cameras, camera_model, origin, crs, offset, camera)
     with LazyProgress() as progress, warnings_as_lines():
         run = run_plan(mesh, source, options, out, resume,
@@ -208,6 +211,7 @@ def select(
     p_view: PViewOption = SELECT_DEFAULTS.ground_cells.p_view,
     prior: PriorOption = SELECT_DEFAULTS.prior.prior,
     prior_rings: PriorRingsOption = None,
+    prior_discount: PriorDiscountOption = PriorDiscountKind[PLAN_DEFAULTS.prior.discount],
     views: Annotated[int, typer.Option("--views", help="How many candidates to pick.")
                      ] = SELECT_DEFAULTS.views,
     fitness: Annotated[Fitness, typer.Option("--fitness", help="visibility = J_v, geometry "
@@ -235,7 +239,7 @@ def select(
                                 model=scene_model(ground, canopy), n_threads=threads,
                                 segments=segments,
                                 ground_cells=GroundOptions(cell_m=cell, p_view=p_view),
-                                prior=prior_options(prior, prior_rings))
+                                prior=prior_options(prior, prior_rings, prior_discount))
     placed = camera_source(cameras, camera_model, origin, crs, offset, camera)
     pool = camera_source(candidates, camera_model, origin, crs, offset, camera)
     with LazyProgress() as progress, warnings_as_lines():

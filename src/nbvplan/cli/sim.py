@@ -26,6 +26,9 @@ from nbvplan.cli.common import (
     LazyProgress,
     MeshArgument,
     OutFolderOption,
+    PriorDiscountKind,
+    PriorDiscountOption,
+    PViewOption,
     ResumeOption,
     camera_source,
     console,
@@ -253,6 +256,8 @@ def simulate(
         "first three, 20 % in the fourth, 5 % out to 2 x R95) about an initial planning point "
         "drawn uniformly in the area, and run each planned method also with that prior "
         "(\"... with prior\").")] = None,
+    prior_discount: PriorDiscountOption = PriorDiscountKind[STUDY_DEFAULTS.prior_discount],
+    p_view: PViewOption = STUDY_DEFAULTS.p_view,
     area_size: Annotated[str, typer.Option(
         "--area-size", help="W,D: the forest's area in metres (the 6 x 6 nadir grid spreads "
         "over it).")] = ",".join(f"{v:g}" for v in FOREST_DEFAULTS.area_size_m),
@@ -291,7 +296,8 @@ def simulate(
             models=_parse_list(model), reconstruction_canopy=canopy, forest=forest_config,
             detect_extent_px=_parse_extents(detect_extent), camera=camera,
             pose_noise=parse_numbers(pose_noise, 2, "--pose-noise"),
-            prior_rings_m=parse_numbers(prior_rings, 4, "--prior-rings"))
+            prior_rings_m=parse_numbers(prior_rings, 4, "--prior-rings"),
+            prior_discount=prior_discount.value, p_view=p_view)
         if jobs is not None:
             check_integer("jobs", jobs, 1)
     command = "nbvplan simulate " + " ".join(a for a in sys.argv[2:] if a != "--resume") \

@@ -30,7 +30,8 @@ def _camera_json(camera: Camera) -> dict:
 def _config_json(config: StudyConfig) -> dict:
     # The prior only where there is one: results.json of studies without it stay as they were.
     prior = ({} if config.prior_rings_m is None
-             else {"prior_rings_m": list(config.prior_rings_m)})
+             else {"prior_rings_m": list(config.prior_rings_m),
+                   "prior_discount": config.prior_discount, "p_view": config.p_view})
     # Through JSON once, so that it compares equal to what a reader gets back.
     return json.loads(json.dumps({**prior,
         "runs": config.runs, "views": config.views, "methods": list(config.methods),

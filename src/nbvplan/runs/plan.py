@@ -132,7 +132,9 @@ class PlanOptions:
 
     def planner_config(self) -> PlannerConfig:
         return PlannerConfig(fitness=self.fitness, n_threads=self.n_threads, exact=self.exact,
-                             evolution=self.evolution, search_vertices=self.search_vertices)
+                             evolution=self.evolution, search_vertices=self.search_vertices,
+                             prior_discount=self.prior.planner_discount(
+                                 self.ground_cells.p_view))
 
     def fingerprint_options(self) -> dict:
         """The options that change the plan, as JSON types (threads do not)."""
@@ -145,7 +147,8 @@ class PlanOptions:
                 "generations": self.evolution.generations, "roi": self.roi,
                 "exact": self.exact, "search_vertices": self.search_vertices, "seed": self.seed,
                 "camera": self.camera,
-                **self.model.fingerprint_options(), **self.prior.fingerprint_options()}
+                **self.model.fingerprint_options(),
+                **self.prior.fingerprint_options(self.ground_cells.p_view)}
 
 
 class PlanListener:
@@ -203,7 +206,7 @@ def run_plan(mesh: Path, cameras: CameraSource, options: PlanOptions, out: Path,
     segments = prepare_plan_segments(options.segments, inputs.scene, inputs.frame, mesh,
                                      options.ground_cells)
     prior = options.prior.densities(inputs.scene, inputs.frame, options.roi)
-    prior_record = options.prior.record()
+    prior_record = options.prior.record(options.ground_cells.p_view)
     out_dir = ensure_writable_dir(out)
     placed, camera_file = inputs.placed, inputs.camera_file
     bounds = default_bounds(inputs.scene, options.area_m, options.z_range_m,

@@ -9,7 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
+from nbvplan.checks import check_choice
 from nbvplan.errors import InputError
+from nbvplan.fitness import PRIOR_DISCOUNTS, PriorDiscount
 from nbvplan.io.frames import MeshFrame
 from nbvplan.io.prior import IPP_PREFIX, ipp_in_frame, parse_ipp, read_prior_raster
 from nbvplan.planner import roi_vertex_ids
@@ -31,8 +33,13 @@ class PriorOptions:
     """(r25, r50, r75, r95) metres from the IPP within which 25, 50, 75 and 95 % of subjects
     of the person's category are found (lost-person behaviour statistics); needed with
     ``ipp:``, refused otherwise."""
+    discount: str = "detection"
+    """How a vertex's prior weight shrinks with the views that saw it
+    (:data:`~nbvplan.fitness.PRIOR_DISCOUNTS`; ``detection`` with the segment table's
+    ``p_view``, see :meth:`planner_discount`)."""
 
     def __post_init__(self) -> None:
+        check_choice("prior_discount", self.discount, PRIOR_DISCOUNTS)
         if self.prior is None:
             if self.prior_rings_m is not None:
                 raise InputError("", "prior_rings_m", "rings are about an initial planning "
@@ -64,25 +71,36 @@ class PriorOptions:
         """The files the prior reads (their bytes go into the resume fingerprint)."""
         return [self.raster] if self.raster is not None else []
 
-    def fingerprint_options(self) -> dict:
-        """The prior as JSON types (a raster counts by its bytes, see :meth:`input_files`)."""
+    def planner_discount(self, p_view: float) -> PriorDiscount:
+        """The planner's discount, ``p_view`` being the POD model's (``--p-view``)."""
+        return PriorDiscount(self.discount, p_view)
+
+    def _discount_record(self, p_view: float) -> dict:
+        return ({"discount": "detection", "p_view": float(p_view)}
+                if self.discount == "detection" else {"discount": self.discount})
+
+    def fingerprint_options(self, p_view: float) -> dict:
+        """The prior as JSON types (a raster counts by its bytes, see :meth:`input_files`),
+        with its discount (``p_view`` only where the discount uses it)."""
         if self.prior is None:
             return {}
+        discount = {f"prior_{k}": v for k, v in self._discount_record(p_view).items()}
         if self.is_ipp:
             return {"prior": list(parse_ipp(self.prior)),
-                    "prior_rings": list(self.prior_rings_m)}
-        return {"prior": "raster"}
+                    "prior_rings": list(self.prior_rings_m), **discount}
+        return {"prior": "raster", **discount}
 
-    def record(self) -> dict | None:
+    def record(self, p_view: float) -> dict | None:
         """What plan.json says about the prior (an extra key of each planned view)."""
         if self.prior is None:
             return None
+        discount = self._discount_record(p_view)
         if self.is_ipp:
             lat, lon = parse_ipp(self.prior)
             return {"kind": "ipp rings", "lat_deg": lat, "lon_deg": lon,
-                    "rings_m": list(self.prior_rings_m)}
+                    "rings_m": list(self.prior_rings_m), **discount}
         digest = hashlib.sha256(self.raster.read_bytes()).hexdigest()
-        return {"kind": "raster", "file": self.raster.name, "sha256": digest}
+        return {"kind": "raster", "file": self.raster.name, "sha256": digest, **discount}
 
     def densities(self, scene: Scene, frame: MeshFrame | None, roi: str) -> np.ndarray | None:
         """(V,) the prior's density at each of ``scene``'s vertices (None without a prior),

@@ -107,7 +107,7 @@ def run_select(mesh: Path, cameras: CameraSource, candidates: CameraSource,
     segments = prepare_plan_segments(options.segments, inputs.scene, inputs.frame, mesh,
                                      options.ground_cells)
     prior = options.prior.densities(inputs.scene, inputs.frame, options.roi)
-    prior_record = options.prior.record()
+    prior_record = options.prior.record(options.ground_cells.p_view)
     out_dir = ensure_writable_dir(out)
     placed = inputs.placed
     placed_names = {r.camera.name for r in placed}
@@ -115,12 +115,15 @@ def run_select(mesh: Path, cameras: CameraSource, candidates: CameraSource,
     pool = [r.camera for r in candidate_file.cameras if r.camera.name not in placed_names]
     if not pool:
         raise InputError(str(candidates.path), "cameras", "every candidate is already placed")
-    config = PlannerConfig(fitness=options.fitness, n_threads=options.n_threads)
+    config = PlannerConfig(fitness=options.fitness, n_threads=options.n_threads,
+                           prior_discount=options.prior.planner_discount(
+                               options.ground_cells.p_view))
     fingerprint = input_fingerprint(
         "select", [*input_files(mesh, cameras, options.model, options.prior),
                    candidates.path], {
             "views": options.views, "fitness": options.fitness, "roi": options.roi,
-            **options.model.fingerprint_options(), **options.prior.fingerprint_options(),
+            **options.model.fingerprint_options(),
+            **options.prior.fingerprint_options(options.ground_cells.p_view),
             **source_fingerprint_options(cameras)})
     done: list[PlannedView] = []
     if resume:

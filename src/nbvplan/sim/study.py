@@ -11,7 +11,7 @@ With ``StudyConfig.prior_rings_m`` the targets are drawn from a lost-person prio
 rings about an initial planning point drawn uniformly in each forest's area,
 :func:`nbvplan.sim.forest.generate_forest`), and each planned method runs twice from the same
 seed: without the prior and with it (``"... with prior"``: every vertex's fitness term weighted
-by the same prior, :mod:`nbvplan.prior`).
+by the same prior, :mod:`nbvplan.prior`, discounted by ``StudyConfig.prior_discount``).
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from nbvplan.camera import Camera, Intrinsics
 from nbvplan.camera_presets import camera_preset
 from nbvplan.checks import check_choice, check_integer, check_numbers
 from nbvplan.errors import InputError
+from nbvplan.fitness import PriorDiscount
 from nbvplan.ground import GroundModel, estimate_ground
 from nbvplan.optimize import EvolutionConfig
 from nbvplan.planner import (
@@ -38,6 +39,7 @@ from nbvplan.planner import (
 from nbvplan.planning_scene import CanopyModel, planning_scene
 from nbvplan.prior import check_rings
 from nbvplan.scene import Scene
+from nbvplan.segments import DEFAULT_P_VIEW
 from nbvplan.sim.baselines import oblique_grid_views, random_nadir_views, random_views
 from nbvplan.sim.forest import (
     DEFAULT_NADIR_ALTITUDE_M,
@@ -133,6 +135,12 @@ class StudyConfig:
     """(r25, r50, r75, r95) metres: draw each forest's targets from a lost-person prior of
     these rings about an IPP drawn uniformly in its area, and run each planned method with and
     without that prior; None: targets uniformly under the crowns, no prior."""
+    prior_discount: str = "detection"
+    """With ``prior_rings_m``: how the methods with the prior discount a vertex's weight by the
+    views that saw it (:class:`~nbvplan.fitness.PriorDiscount`)."""
+    p_view: float = DEFAULT_P_VIEW
+    """... and, for ``detection``, the probability that one view seeing a vertex detects a
+    person there."""
     seed: int = 0
     """Seeds every forest and every search of the study."""
 
@@ -173,6 +181,12 @@ class StudyConfig:
             raise InputError("", "seed", f"must be an integer >= 0, got {self.seed!r}")
         if self.prior_rings_m is not None:
             object.__setattr__(self, "prior_rings_m", check_rings(self.prior_rings_m))
+        PriorDiscount(self.prior_discount, self.p_view)
+
+    @property
+    def planner_discount(self) -> PriorDiscount:
+        """The prior discount of the methods planned with the prior."""
+        return PriorDiscount(self.prior_discount, self.p_view)
 
 
 @dataclass(frozen=True)
@@ -291,7 +305,8 @@ def run_once(config: StudyConfig, run: int, n_threads: int | None = 1,
                 kind, roi = PLANNED_METHODS[method]
                 plan = plan_views(scene, initial, intrinsics, config.views, model_bounds, rng,
                                   PlannerConfig(fitness=kind, evolution=config.evolution,
-                                                n_threads=n_threads, exact=config.exact),
+                                                n_threads=n_threads, exact=config.exact,
+                                                prior_discount=config.planner_discount),
                                   roi=roi,
                                   prior=(forest.target_prior.density(scene.vertices_m)
                                          if with_prior else None),
