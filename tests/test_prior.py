@@ -6,7 +6,7 @@ from conftest import combine, grid_plane
 
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.errors import InputError
-from nbvplan.fitness import CoverageState
+from nbvplan.fitness import CoverageState, PriorDiscount
 from nbvplan.optimize import EvolutionConfig
 from nbvplan.planner import PlannerConfig, _GreedyState, default_bounds, plan_views, select_views
 from nbvplan.prior import (
@@ -76,10 +76,14 @@ def test_vertex_weights_have_mean_one_and_refuse_what_weighs_nothing():
             vertex_weights(np.array(bad), "prior.tif")
 
 
+ALPHA = PriorDiscount("alpha")
+
+
 def test_weighted_fitness_by_hand():
     points = np.zeros((3, 3))
     weight = np.array([0.5, 2.0, 0.5])
-    plain, weighted = CoverageState(points), CoverageState(points, vertex_weight=weight)
+    plain = CoverageState(points)
+    weighted = CoverageState(points, vertex_weight=weight, discount=ALPHA)
     nadir, side = Camera((0, 0, 10), -90, 0, K), Camera((0, -10, 0), 0, 0, K)
     for state in (plain, weighted):
         state.add_view(nadir, np.array([0, 1]))
@@ -98,8 +102,69 @@ def test_weighted_fitness_by_hand():
         CoverageState(points, vertex_weight=np.array([1.0, -1.0, 1.0]))
 
 
+def test_detection_discount_by_hand():
+    """w_i (1 - p)^m_i on J_v's terms and on each vertex's J_d gain, p = 0.5."""
+    points = np.zeros((3, 3))
+    weight = np.array([0.5, 2.0, 0.5])
+    plain = CoverageState(points)
+    state = CoverageState(points, vertex_weight=weight, discount=PriorDiscount("detection", 0.5))
+    nadir, side = Camera((0, 0, 10), -90, 0, K), Camera((0, -10, 0), 0, 0, K)
+    for st in (plain, state):
+        st.add_view(nadir, np.array([0, 1]))
+        st.add_view(nadir, np.array([1]))
+    # m = (1, 2, 0): 0.5 * 0.5 + 2 * 0.25 + 0.5 * 1.
+    np.testing.assert_allclose(state.alpha, [0.5, 0.25, 1.0])
+    visible = np.array([0, 1, 2])
+    assert state.visibility_fitness(visible) == pytest.approx(1.25)
+    assert state.visibility_fitness(visible, np.array([1.0, 0.5, 0.0])) == pytest.approx(
+        0.25 + 0.25)
+    # J_d: the placed views' gains with the weights they were scored with: the first nadir
+    # view's with w, the second's (vertex 1 only) with w (1 - p).
+    first = CoverageState(points)
+    first.add_view(nadir, np.array([0, 1]))
+    second_gain = plain.log_det[1] - first.log_det[1]
+    assert state.total_log_det == pytest.approx(float(first.log_det @ weight)
+                                                + 2.0 * 0.5 * second_gain)
+    gain = plain.geometry_fitness(side, np.array([1, 2])) - plain.total_log_det
+    gains = [plain.geometry_fitness(side, np.array([i])) - plain.total_log_det for i in (1, 2)]
+    assert gain == pytest.approx(sum(gains))
+    score = state.geometry_fitness(side, np.array([1, 2]))
+    assert score == pytest.approx(state.total_log_det + 2.0 * 0.25 * gains[0]
+                                  + 0.5 * 1.0 * gains[1])
+    # A placed view's score is the next baseline.
+    state.add_view(side, np.array([1, 2]))
+    assert state.total_log_det == pytest.approx(score)
+    np.testing.assert_allclose(state.gain_weight, [0.25, 0.25, 0.25])
+    with pytest.raises(InputError, match="p_view"):
+        PriorDiscount("detection", 0.0)
+    with pytest.raises(InputError, match="prior_discount"):
+        PriorDiscount("koopman")
+
+
+def test_detection_discount_with_p_to_zero_is_the_plain_prior_weights():
+    rng = np.random.default_rng(5)
+    points = rng.uniform(-5, 5, (40, 3)) * [1, 1, 0]
+    weight = vertex_weights(rng.uniform(0, 1, 40))
+    tiny = CoverageState(points, vertex_weight=weight, discount=PriorDiscount("detection",
+                                                                             1e-15))
+    alpha = CoverageState(points, vertex_weight=weight, discount=ALPHA)
+    cameras = [Camera((x, 0.0, 10.0), -90, 0, K) for x in (-3.0, 0.0, 3.0)]
+    for cam in cameras[:2]:
+        seen = np.flatnonzero(np.abs(points[:, 0] - cam.position_m[0]) < 4)
+        tiny.add_view(cam, seen)
+        alpha.add_view(cam, seen)
+    visible = np.arange(0, 40, 2)
+    # J_v: every seen vertex counts its prior weight w_i, however often it was seen.
+    assert tiny.visibility_fitness(visible) == pytest.approx(float(weight[visible].sum()))
+    # J_d: w_i on each log-det gain, as the alpha discount (which leaves J_d's weights alone).
+    assert tiny.total_log_det == pytest.approx(alpha.total_log_det, rel=1e-12)
+    assert tiny.geometry_fitness(cameras[2], visible) == pytest.approx(
+        alpha.geometry_fitness(cameras[2], visible), rel=1e-12)
+
+
+@pytest.mark.parametrize("discount", [PriorDiscount(), ALPHA, PriorDiscount("detection", 0.2)])
 @pytest.mark.parametrize("kind", ["visibility", "geometry"])
-def test_table_kernel_equals_the_exact_weighted_sum(toy_scene, kind):
+def test_table_kernel_equals_the_exact_weighted_sum(toy_scene, kind, discount):
     from nbvplan.visibility import VertexVisibility
 
     rng = np.random.default_rng(3)
@@ -108,7 +173,7 @@ def test_table_kernel_equals_the_exact_weighted_sum(toy_scene, kind):
     table = vis.depth_table(grid=16)
     k = Intrinsics.from_hfov(160, 120, 70.0)
     weight = vertex_weights(rng.uniform(0, 1, vis.n_points) ** 3)
-    state = CoverageState(vis.points_w, vertex_weight=weight)
+    state = CoverageState(vis.points_w, vertex_weight=weight, discount=discount)
     plain = CoverageState(vis.points_w)
     for _ in range(2):
         cam = Camera(rng.uniform([0, 0, 10], [20, 20, 25]), -90, 0, k)
@@ -158,10 +223,27 @@ def test_the_prior_turns_the_view_to_the_likely_patch(fitness, side):
     assert scores[0] == pytest.approx(scores[1], rel=1e-9)
 
 
+@pytest.mark.parametrize("discount, second", [(ALPHA, 15.0), (PriorDiscount("detection", 0.5),
+                                                                -15.0)])
+def test_the_detection_discount_leaves_the_seen_likely_patch(discount, second):
+    """Prior weights 2 : 1.5 on two patches. After a view of the likely one, alpha still
+    values it at 2 alpha(1) = 1.96 > 1.5 and looks again; detection at 2 (1 - 0.5) = 1 < 1.5
+    turns to the other patch."""
+    scene = two_patches()
+    narrow = Intrinsics.from_hfov(160, 160, 30.0)
+    prior = np.where(scene.vertices_m[:, 0] > 0, 2.0, 1.5)
+    candidates = [Camera((x, y, 10.0), -90, 0, narrow, name=f"c{x:g},{y:g}")
+                  for x in (-15, 15) for y in (0.0, 0.1)]
+    config = PlannerConfig(prior_discount=discount)
+    picked = select_views(scene, [], candidates, 2, config, prior=prior)
+    assert [v.camera.position_m[0] for v in picked.views] == [15.0, second]
+
+
 def test_a_uniform_prior_gives_the_very_same_plan(toy_scene, intrinsics, nadir_grid):
+    """With the alpha discount (the detection discount changes J_v's alpha, see below)."""
     bounds = default_bounds(toy_scene)
     config = PlannerConfig(evolution=EvolutionConfig(population=16, generations=4),
-                           search_vertices=200)
+                           search_vertices=200, prior_discount=ALPHA)
     plans = [plan_views(toy_scene, nadir_grid, intrinsics, 2, bounds, np.random.default_rng(1),
                         config, prior=prior)
              for prior in (None, np.full(toy_scene.n_vertices, 3e-4))]
@@ -170,14 +252,19 @@ def test_a_uniform_prior_gives_the_very_same_plan(toy_scene, intrinsics, nadir_g
         [v.fitness for v in plans[1].views], rel=1e-12)
 
 
-def test_sampled_search_reports_the_exact_weighted_fitness(toy_scene, intrinsics, nadir_grid):
+@pytest.mark.parametrize("discount", [PriorDiscount(), ALPHA])
+@pytest.mark.parametrize("fitness", ["visibility", "geometry"])
+def test_sampled_search_reports_the_exact_weighted_fitness(toy_scene, intrinsics, nadir_grid,
+                                                           fitness, discount):
     bounds = default_bounds(toy_scene)
     prior = RingPrior((5.0, 5.0), (2.0, 4.0, 7.0, 10.0)).density(toy_scene.vertices_m)
-    config = PlannerConfig(search_vertices=150, evolution=EvolutionConfig(population=20,
-                                                                          generations=4))
+    config = PlannerConfig(fitness=fitness, search_vertices=150, prior_discount=discount,
+                           evolution=EvolutionConfig(population=20, generations=4))
     plan = plan_views(toy_scene, nadir_grid, intrinsics, 2, bounds, np.random.default_rng(0),
                       config, prior=prior)
-    check = _GreedyState(toy_scene, nadir_grid, PlannerConfig(exact=True), "all", prior)
+    check = _GreedyState(toy_scene, nadir_grid, PlannerConfig(fitness=fitness, exact=True,
+                                                              prior_discount=discount),
+                         "all", prior)
     for view in plan.views:
         seen = check.visibility.visible(view.camera)
         assert view.fitness == pytest.approx(check.fitness(view.camera, seen), rel=1e-9)

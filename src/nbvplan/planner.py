@@ -407,7 +407,8 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
         state it had after the last of them, the plan equals the uninterrupted one.
     prior : (V,) float >= 0, optional: the lost-person prior's density at each of the
         scene's vertices (:mod:`nbvplan.prior`); each region vertex's J_v and J_d term is
-        weighted by it, scaled to mean 1 over the region
+        weighted by it, scaled to mean 1 over the region, and discounted as
+        ``config.prior_discount`` says
     """
     _check_views(n_views)
     config = config or PlannerConfig()

@@ -1,8 +1,10 @@
 """The lost-person prior: where the missing person most likely is, as a weight per vertex.
 
 A search manager's probability map ranks the ground by how likely the person is there; the
-planner weights each vertex's term of J_v (alpha(m_i)) and of J_d (its log-det gain) by that
-vertex's prior weight w_i, so the first views look where the person most likely is
+planner weights each vertex's term of J_v and of J_d (its log-det gain) by that vertex's prior
+weight w_i, discounted by the views that already saw it (by default w_i (1 - p)^m_i, the
+probability the person is there and still undetected; :class:`nbvplan.fitness.PriorDiscount`),
+so the views look where the person most likely is and has not been looked for yet
 (:class:`nbvplan.fitness.CoverageState` applies it, on every scoring path).
 
 The prior is a map: a vertex takes the density at its horizontal position (x, y) in the mesh
@@ -20,7 +22,7 @@ lies there). Two sources, both reduced to a density per vertex before planning:
 
 :func:`vertex_weights` turns the densities of the region's vertices into weights with mean 1
 over the region, so J_v and J_d keep the magnitudes they have without a prior (a uniform prior
-gives every weight 1 and the very same plan).
+gives every weight 1, and with the ``alpha`` discount the very same plan).
 """
 
 from __future__ import annotations

@@ -65,6 +65,60 @@ def test_plan_records_the_prior_and_resume_refuses_another(inputs, tmp_path):
     assert again.exit_code == 0, again.output
 
 
+def test_plan_records_the_discount_and_resume_refuses_another(inputs, tmp_path):
+    mesh, cams = inputs
+    out = tmp_path / "plan"
+    args = ["plan", mesh, "--cameras", cams, "--views", 1, *FAST, "--origin", ORIGIN,
+            "--prior", ipp_at(15, 15), "--prior-rings", RINGS, "--out", out]
+    result = run(*args)
+    assert result.exit_code == 0, result.output
+    (record,) = planned_priors(out / "plan.json")
+    assert (record["discount"], record["p_view"]) == ("detection", 0.5)
+    for other in (["--prior-discount", "alpha"], ["--p-view", "0.2"]):
+        refused = run(*args, *other, "--resume")
+        assert refused.exit_code == 2 and "other inputs or options" in refused.output
+    alpha = tmp_path / "alpha"
+    result = run(*args[:-1], alpha, "--prior-discount", "alpha")
+    assert result.exit_code == 0, result.output
+    (record,) = planned_priors(alpha / "plan.json")
+    assert record["discount"] == "alpha" and "p_view" not in record
+
+
+@pytest.mark.parametrize("command", ["plan", "select"])
+@pytest.mark.parametrize("option, needles", [
+    (["--p-view", "0"], ["--p-view"]), (["--p-view", "1.5"], ["--p-view"]),
+    (["--p-view", "nan"], ["--p-view"])])
+def test_bad_p_view_with_a_prior_is_one_line_and_writes_nothing(inputs, tmp_path, command,
+                                                                option, needles):
+    mesh, cams = inputs
+    out = tmp_path / "nothing"
+    extra = ["--candidates", cams] if command == "select" else [*FAST]
+    result = run(command, mesh, "--cameras", cams, *extra, "--views", 1, "--origin", ORIGIN,
+                 "--prior", ipp_at(15, 15), "--prior-rings", RINGS, *option, "--out", out)
+    one_line_error(result, *needles)
+    assert not out.exists()
+
+
+def test_simulate_refuses_a_bad_p_view_in_one_line(tmp_path):
+    out = tmp_path / "nothing"
+    result = run("simulate", "--runs", "1", "--prior-rings", RINGS, "--p-view", "0",
+                 "--out", out)
+    one_line_error(result, "--p-view")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("command", ["plan", "select", "simulate"])
+def test_an_unknown_prior_discount_exits_2(inputs, tmp_path, command):
+    mesh, cams = inputs
+    args = {"plan": ["plan", mesh, "--cameras", cams, *FAST],
+            "select": ["select", mesh, "--cameras", cams, "--candidates", cams],
+            "simulate": ["simulate", "--runs", "1"]}[command]
+    out = tmp_path / "nothing"
+    result = run(*args, "--prior-discount", "koopman", "--out", out)
+    assert result.exit_code == 2 and "--prior-discount" in result.output, result.output
+    assert not out.exists()
+
+
 def test_a_raster_prior_is_recorded_by_its_hash_and_a_changed_raster_is_refused(
         inputs, tmp_path):
     mesh, cams = inputs

@@ -231,7 +231,14 @@ def test_a_study_with_a_prior_runs_each_planned_method_with_and_without_it(tmp_p
     assert len(with_prior.targets_seen) == config.views + 1
     # Recorded in results.json, which a study without the prior does not resume from.
     write_results_json(tmp_path / "results.json", config, [result])
-    assert study_json(config, [result])["config"]["prior_rings_m"] == [2.0, 4.0, 6.0, 8.0]
+    recorded = study_json(config, [result])["config"]
+    assert recorded["prior_rings_m"] == [2.0, 4.0, 6.0, 8.0]
+    assert (recorded["prior_discount"], recorded["p_view"]) == ("detection", 0.5)
+    from nbvplan.io.study_file import read_study_config
+    assert read_study_config(tmp_path / "results.json") == config
+    with pytest.raises(InputError, match="other options"):
+        read_results_json(tmp_path / "results.json",
+                          dataclasses.replace(config, prior_discount="alpha"))
     assert read_results_json(tmp_path / "results.json", config)[0].methods.keys() \
         == result.methods.keys()
     with pytest.raises(InputError, match="other options"):
@@ -240,3 +247,6 @@ def test_a_study_with_a_prior_runs_each_planned_method_with_and_without_it(tmp_p
     assert "prior_rings_m" not in study_json(TINY, [])["config"]
     with pytest.raises(InputError, match="prior_rings_m"):
         StudyConfig(prior_rings_m=(3.0, 2.0, 4.0, 5.0))
+    for bad in ({"prior_discount": "koopman"}, {"p_view": 0.0}, {"p_view": 1.5}):
+        with pytest.raises(InputError, match=next(iter(bad))):
+            StudyConfig(**bad)

@@ -187,12 +187,14 @@ def summary_markdown(config: StudyConfig, results: Sequence[RunResult],
         lines += [f"Wall time: {wall_s:.0f} s", ""]
     if config.prior_rings_m is not None:
         rings = ", ".join(f"{r:g}" for r in config.prior_rings_m)
+        discount = (f"by detection: w (1 - p)^m after m views, p = {config.p_view:g}"
+                    if config.prior_discount == "detection" else "by alpha: w alpha(m)")
         lines += [f"Targets drawn from a lost-person prior: rings R25, R50, R75, R95 = {rings} m "
                   "about an initial planning point drawn uniformly in each forest's area "
                   "(25 % of the probability in each of the first three rings, 20 % in the "
                   "fourth, 5 % out to 2 x R95). Methods \"with prior\" weight every vertex's "
-                  "fitness term by the same prior; the others plan without it, from the same "
-                  "seed.", ""]
+                  f"fitness term by the same prior, discounted {discount}; the others plan "
+                  "without it, from the same seed.", ""]
     lines += ["Targets seen by at least one camera (mean [min, max] over runs) after the "
               "initial 36 nadir views plus N added views:", ""]
     lines.append("| method | " + " | ".join(f"N = {v}" for v in views) + " |")
