@@ -17,7 +17,13 @@ from nbvplan.altitude import DEFAULT_CLEARANCE_RADIUS_M, DEFAULT_MAX_AGL_M, terr
 from nbvplan.camera import Camera, Intrinsics, rotation_cam_from_world
 from nbvplan.checks import check_choice, check_integer, check_interval, check_number
 from nbvplan.errors import InputError
-from nbvplan.fitness import FITNESS_KINDS, CoverageState, GeometryPrior, VisibilityWeights
+from nbvplan.fitness import (
+    FITNESS_KINDS,
+    CoverageState,
+    GeometryPrior,
+    PriorDiscount,
+    VisibilityWeights,
+)
 from nbvplan.ground import GroundModel
 from nbvplan.optimize import EvolutionConfig, GenerationStats, SearchBounds, evolve
 from nbvplan.pose_noise import check_pose_noise, perturb, perturbed_poses
@@ -67,6 +73,8 @@ class PlannerConfig:
     """alpha(m) of J_v."""
     prior: GeometryPrior = field(default_factory=GeometryPrior)
     """The log-det prior of J_d."""
+    prior_discount: PriorDiscount = field(default_factory=PriorDiscount)
+    """With a lost-person prior: how a vertex's weight shrinks with the views that saw it."""
     evolution: EvolutionConfig = field(default_factory=EvolutionConfig)
     """Settings of the evolutionary search (ignored by brute force)."""
     segment_epsilon: float = DEFAULT_SEGMENT_EPSILON
@@ -274,7 +282,7 @@ class _GreedyState:
                                  f"({scene.n_vertices}), got shape {prior.shape}")
             weight = vertex_weights(prior[self.visibility.vertex_ids])
         self.coverage = CoverageState(self.visibility.points_w, config.weights, config.prior,
-                                      weight)
+                                      weight, config.prior_discount)
         self.initial = tuple(initial)
         for camera, seen in zip(self.initial, self.visibility.visible_batch(self.initial),
                                 strict=True):
@@ -491,7 +499,8 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
         state it had after the last of them, the plan equals the uninterrupted one.
     prior : (V,) float >= 0, optional: the lost-person prior's density at each of the
         scene's vertices (:mod:`nbvplan.prior`); each region vertex's J_v and J_d term is
-        weighted by it, scaled to mean 1 over the region
+        weighted by it, scaled to mean 1 over the region, and discounted as
+        ``config.prior_discount`` says
     """
     _check_views(n_views)
     config = config or PlannerConfig()

@@ -140,7 +140,9 @@ class PlanOptions:
     def planner_config(self) -> PlannerConfig:
         return PlannerConfig(fitness=self.fitness, n_threads=self.n_threads, exact=self.exact,
                              evolution=self.evolution, search_vertices=self.search_vertices,
-                             robust=self.robust, robust_copies=self.robust_copies)
+                             robust=self.robust, robust_copies=self.robust_copies,
+                             prior_discount=self.prior.planner_discount(
+                                 self.ground_cells.p_view))
 
     def robust_record(self) -> tuple[float, float, int] | None:
         """(sigma_m, sigma_deg, copies) of a robust plan, as plan.json records them."""
@@ -159,7 +161,8 @@ class PlanOptions:
                 "camera": self.camera,
                 # Only where set: plans made before --robust existed still resume.
                 **({} if self.robust is None else {"robust": list(self.robust_record())}),
-                **self.model.fingerprint_options(), **self.prior.fingerprint_options()}
+                **self.model.fingerprint_options(),
+                **self.prior.fingerprint_options(self.ground_cells.p_view)}
 
 
 class PlanListener:
@@ -217,7 +220,7 @@ def run_plan(mesh: Path, cameras: CameraSource, options: PlanOptions, out: Path,
     segments = prepare_plan_segments(options.segments, inputs.scene, inputs.frame, mesh,
                                      options.ground_cells)
     prior = options.prior.densities(inputs.scene, inputs.frame, options.roi)
-    prior_record = options.prior.record()
+    prior_record = options.prior.record(options.ground_cells.p_view)
     out_dir = ensure_writable_dir(out)
     placed, camera_file = inputs.placed, inputs.camera_file
     bounds = default_bounds(inputs.scene, options.area_m, options.z_range_m,
