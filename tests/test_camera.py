@@ -110,3 +110,62 @@ def test_bad_intrinsics(args, field):
         Intrinsics(640, 480, 0.0)
     with pytest.raises(InputError):
         Intrinsics(640, 0, 100.0)
+
+
+def _footprint_by_svd(camera, points_w, normals_w):
+    """Reference ground sample distance: 1 / the smallest singular value of the projection's
+    Jacobian restricted to each point's tangent plane (the plane's basis from an SVD)."""
+    jacobians = camera.projection_jacobian(points_w)
+    out = []
+    for jacobian, normal in zip(jacobians, normals_w, strict=True):
+        tangent = np.linalg.svd(np.asarray(normal)[None, :])[2][1:].T  # (3, 2) basis of n-perp
+        out.append(1.0 / np.linalg.svd(jacobian @ tangent, compute_uv=False).min())
+    return np.array(out)
+
+
+def test_nadir_footprint_over_flat_ground_is_height_over_focal_everywhere():
+    from nbvplan.camera import pixel_footprint_m
+
+    camera = Camera((3.0, -2.0, 40.0), -90.0, 25.0, K)
+    # The image centre and its four corners (just inside), on flat ground 40 m below.
+    pixels = np.array([[320, 240], [0.5, 0.5], [639.5, 0.5], [0.5, 479.5], [639.5, 479.5]])
+    rays = camera.pixel_rays_w(pixels)
+    points = camera.center_w + rays * (40.0 / -rays[:, 2:3])
+    up = np.tile([0.0, 0.0, 1.0], (len(points), 1))
+    gsd = camera.footprint_m(points, up)
+    np.testing.assert_allclose(gsd, 40.0 / K.focal_px, rtol=1e-12)
+    # The normal's sign does not matter, and a zero (ill-defined) normal faces the camera.
+    np.testing.assert_allclose(camera.footprint_m(points, -up), gsd, rtol=1e-12)
+    points_c = camera.to_camera_frame(points)
+    np.testing.assert_allclose(pixel_footprint_m(points_c, np.zeros_like(points_c),
+                                                 K.focal_px), points_c[:, 2] / K.focal_px)
+    # The simpler z / (f |n . r|) overstates it off the axis by 1 / cos(phi).
+    cos_phi = -rays[:, 2]
+    assert np.all(40.0 / (K.focal_px * cos_phi[1:]) > 1.5 * gsd[1:])
+
+
+@pytest.mark.parametrize("tilt_deg", [0.0, 40.0, 75.0])
+def test_footprint_on_a_tilted_plane_on_the_axis_is_z_over_f_cos_tilt(tilt_deg):
+    camera = Camera((0.0, -20.0, 0.0), 0.0, 0.0, K)  # level, looking north along +y
+    tilt = math.radians(tilt_deg)
+    normal = np.array([[0.0, -math.cos(tilt), math.sin(tilt)]])  # tilted back from the camera
+    gsd = camera.footprint_m(np.array([[0.0, 0.0, 0.0]]), normal)
+    assert gsd[0] == pytest.approx(20.0 / (K.focal_px * math.cos(tilt)), rel=1e-12)
+
+
+def test_footprint_equals_the_singular_value_reference_anywhere():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        camera = Camera(rng.uniform(-5, 5, 3), rng.uniform(-90, 0), rng.uniform(-180, 180), K)
+        pixels = rng.uniform([0, 0], [640, 480], size=(30, 2))
+        points = camera.center_w + camera.pixel_rays_w(pixels) * rng.uniform(2, 60, (30, 1))
+        normals = rng.normal(size=(30, 3))
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        np.testing.assert_allclose(camera.footprint_m(points, normals),
+                                   _footprint_by_svd(camera, points, normals), rtol=1e-7)
+
+
+def test_a_grazing_view_has_no_finite_footprint():
+    camera = Camera((0.0, -20.0, 0.0), 0.0, 0.0, K)
+    along_the_ray = np.array([[1.0, 0.0, 0.0]])  # the surface contains the ray
+    assert np.isinf(camera.footprint_m(np.array([[0.0, 0.0, 0.0]]), along_the_ray)[0])

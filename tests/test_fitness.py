@@ -106,14 +106,16 @@ def test_bad_parameters():
         CoverageState(np.zeros((1, 3))).fitness("nope", Camera((0, 0, 1), -90, 0, K), [0])
 
 
+@pytest.mark.parametrize("max_gsd_m", [None, 0.08])
 @pytest.mark.parametrize("kind", ["visibility", "geometry"])
-def test_table_kernel_equals_the_numpy_estimate(toy_scene, kind):
+def test_table_kernel_equals_the_numpy_estimate(toy_scene, kind, max_gsd_m):
     from nbvplan.scene import Scene
     from nbvplan.visibility import VertexVisibility
 
     rng = np.random.default_rng(5)
     scene = Scene.from_arrays(toy_scene.vertices_m, toy_scene.faces)  # a table of its own
-    vis = VertexVisibility(scene)
+    # With the resolution rule (8 cm: at 160 px and 70 degrees, 9 m straight ahead) too.
+    vis = VertexVisibility(scene, max_gsd_m=max_gsd_m)
     table = vis.depth_table(grid=16)
     k = Intrinsics.from_hfov(160, 120, 70.0)
     state = CoverageState(vis.points_w)
@@ -121,6 +123,7 @@ def test_table_kernel_equals_the_numpy_estimate(toy_scene, kind):
         cam = Camera(rng.uniform([0, 0, 10], [20, 20, 25]), -90, 0, k)
         state.add_view(cam, vis.visible(cam))
     # Cameras above the trees and among them (the boxes reach 4 m): the table answers both.
+    dropped = 0
     for z_range in ([10, 25], [1, 5]):
         for _ in range(6):
             cam = Camera(rng.uniform([0, 0, z_range[0]], [20, 20, z_range[1]]),
@@ -129,6 +132,14 @@ def test_table_kernel_equals_the_numpy_estimate(toy_scene, kind):
             visible, weights = vis.estimated_visible(cam, table)
             expected = state.fitness(kind, cam, visible, weights)
             assert kernel == pytest.approx(expected, rel=1e-9, abs=1e-9)
+            if max_gsd_m is not None:
+                # What the estimate keeps is fine enough, and the rule did drop some.
+                gsd = cam.footprint_m(vis.points_w[visible],
+                                      scene.vertex_normals()[vis.vertex_ids[visible]])
+                assert np.all(gsd <= max_gsd_m)
+                dropped += len(VertexVisibility(scene).estimated_visible(cam, table)[0]) \
+                    - len(visible)
+    assert max_gsd_m is None or dropped > 0
 
 
 @pytest.mark.parametrize("kind", ["visibility", "geometry"])

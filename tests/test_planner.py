@@ -197,3 +197,35 @@ def test_sampled_plan_reports_exact_fitness_and_stays_close_to_the_exact_plan(
         check.place(view.step, view.camera, seen, view.fitness)
     newly = [sum(v.n_newly_seen for v in p.views) for p in (sampled, exact)]
     assert newly[0] >= 0.9 * newly[1]
+
+
+@pytest.mark.parametrize("exact", [False, True], ids=["table", "exact"])
+def test_max_gsd_plans_and_counts_under_the_rule(toy_scene, intrinsics, nadir_grid, exact):
+    from nbvplan.fitness import CoverageState
+
+    limit = 0.09  # at 160 px and 70 degrees: 10 m straight ahead; the band reaches 24 m
+    bounds = default_bounds(toy_scene)
+    config = PlannerConfig(evolution=FAST, exact=exact, max_gsd_m=limit)
+    plan = plan_views(toy_scene, nadir_grid, intrinsics, 3, bounds, np.random.default_rng(2),
+                      config)
+    ruled, free = VertexVisibility(toy_scene, max_gsd_m=limit), VertexVisibility(toy_scene)
+    # The placed views' numbers are the rule's, m_i included (initial cameras too).
+    state = CoverageState(ruled.points_w)
+    for camera in nadir_grid:
+        state.add_view(camera, ruled.visible(camera))
+    assert plan.initial_seen == int(np.count_nonzero(state.view_counts))
+    dropped = 0
+    for view in plan.views:
+        seen = ruled.visible(view.camera)
+        assert view.max_gsd_m == limit and view.n_seen == len(seen)
+        assert view.n_newly_seen == int(np.sum(state.view_counts[seen] == 0))
+        assert view.fitness == pytest.approx(state.fitness("visibility", view.camera, seen))
+        state.add_view(view.camera, seen)
+        dropped += len(free.visible(view.camera)) - len(seen)
+    assert dropped > 0
+
+
+@pytest.mark.parametrize("limit", [0.0, -0.1, float("nan"), 1e4])
+def test_planner_refuses_a_bad_max_gsd(limit):
+    with pytest.raises(InputError, match="max_gsd_m"):
+        PlannerConfig(max_gsd_m=limit)

@@ -71,3 +71,24 @@ def test_bad_labels():
         Scene.from_arrays(TRI, [[0, 1, 2]], face_labels=[9])
     with pytest.raises(InputError, match="face_labels"):
         Scene.from_arrays(TRI, [[0, 1, 2]], face_labels=[1, 1])
+
+
+def test_vertex_normals_are_area_weighted_and_ill_defined_where_faces_disagree():
+    from conftest import box, grid_plane
+
+    plane = Scene.from_arrays(*grid_plane(0, 0, 3, 3, 1.0))
+    normals = plane.vertex_normals()
+    np.testing.assert_allclose(np.abs(normals), np.tile([0.0, 0.0, 1.0], (16, 1)), atol=1e-12)
+    assert plane.vertex_normals() is normals  # built once, kept on the scene
+    # A box corner: three faces of areas 1 x 2, 1 x 3 and 2 x 3 (its faces are split in two
+    # triangles; the corner belongs to one or both of each face's triangles).
+    cube = Scene.from_arrays(*box((0, 0, 0), (1, 2, 3)))
+    corner = cube.vertex_normals()[6]  # (1, 2, 3): outward normals +x, +y, +z
+    faces_at_corner = cube.faces[(cube.faces == 6).any(axis=1)]
+    corners = cube.vertices_m[faces_at_corner]
+    summed = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]).sum(axis=0)
+    np.testing.assert_allclose(corner, summed / np.linalg.norm(summed), rtol=1e-12)
+    assert np.all(corner > 0)
+    # A double-sided card (the same triangle wound both ways): no normal.
+    card = Scene.from_arrays(TRI[:3], [[0, 1, 2], [0, 2, 1]])
+    np.testing.assert_array_equal(card.vertex_normals(), np.zeros((3, 3)))

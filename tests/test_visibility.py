@@ -4,6 +4,7 @@ from conftest import box, combine, grid_plane
 from reference import brute_force_visible
 
 from nbvplan.camera import Camera, Intrinsics
+from nbvplan.errors import InputError
 from nbvplan.scene import Scene
 from nbvplan.visibility import (
     CLEAR,
@@ -199,3 +200,59 @@ def test_depth_table_casts_only_the_rays_lookups_need(toy_scene, intrinsics):
     vis.estimated_visible(Camera((10, 10, 15), -90, 0, intrinsics), big)
     # One camera needs one bin of each vertex in its view, of the 1024 a row holds.
     assert 0 < big.n_cast <= len(vis.in_frustum(Camera((10, 10, 15), -90, 0, intrinsics)))
+
+
+def _tilted_plane(tilt_deg: float):
+    """A 30 m x 30 m grid (0.25 m) tilted by ``tilt_deg`` about the x axis (rising to +y),
+    and its unit normal."""
+    vertices, faces = grid_plane(-15, -15, 15, 15, 0.25)
+    tilt = np.radians(tilt_deg)
+    v = vertices[:, 1]
+    tilted = np.column_stack([vertices[:, 0], v * np.cos(tilt), v * np.sin(tilt)])
+    return Scene.from_arrays(tilted, faces), np.array([0.0, -np.sin(tilt), np.cos(tilt)])
+
+
+def _analytic_footprint(camera, points, normal):
+    """1 / the smallest singular value of the projection's Jacobian on the plane (the
+    projection Jacobian itself, not the code under test)."""
+    tangent = np.linalg.svd(normal[None, :])[2][1:].T
+    return np.array([1.0 / np.linalg.svd(j @ tangent, compute_uv=False).min()
+                     for j in camera.projection_jacobian(points)])
+
+
+def test_max_gsd_drops_exactly_the_vertices_whose_footprint_exceeds_it_on_a_tilted_plane():
+    scene, normal = _tilted_plane(40.0)
+    k = Intrinsics.from_hfov(160, 120, 70.0)
+    # Off to the side and low, looking obliquely up the slope: footprints from 13 to 63 cm.
+    camera = Camera((-6.0, -22.0, 4.0), -15.0, 15.0, k)
+    free = VertexVisibility(scene).visible(camera)
+    footprint = _analytic_footprint(camera, scene.vertices_m[free], normal)
+    # A limit between two footprints, clear of either, near the median: half are dropped.
+    ordered = np.sort(footprint)
+    middle = len(ordered) // 2
+    limit = 0.5 * (ordered[middle] + ordered[middle + 1])
+    assert ordered[middle + 1] - ordered[middle] > 1e-9 * limit
+    expected = free[footprint <= limit]
+    assert 0.3 * len(free) < len(expected) < 0.7 * len(free)
+    ruled = VertexVisibility(scene, max_gsd_m=limit)
+    np.testing.assert_array_equal(ruled.visible(camera), expected)
+    # The depth table's path: the numpy estimate and the compiled kernel drop the same ones.
+    table = ruled.depth_table()
+    ids, weights = ruled.estimated_visible(camera, table)
+    np.testing.assert_array_equal(np.sort(ids), expected)
+    assert np.all(weights == 1.0)  # nothing occludes a plane
+    from nbvplan.fitness import CoverageState
+
+    state = CoverageState(ruled.points_w)
+    alpha = state.alpha[0]  # every vertex unseen: the same weight for all
+    kernel = state.table_fitness("visibility", camera, ruled, table)
+    assert kernel / alpha == pytest.approx(len(expected), abs=1e-6)
+    assert state.table_fitness("visibility", camera, VertexVisibility(scene), table) / alpha \
+        == pytest.approx(len(free), abs=1e-6)
+
+
+@pytest.mark.parametrize("limit", [0.0, -1.0, float("nan"), float("inf")])
+def test_max_gsd_must_be_a_positive_finite_number(limit):
+    scene, _ = _tilted_plane(10.0)
+    with pytest.raises(InputError, match="max_gsd_m"):
+        VertexVisibility(scene, max_gsd_m=limit)

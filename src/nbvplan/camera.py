@@ -202,6 +202,13 @@ class Camera:
         return projection_jacobian(self.to_camera_frame(points_w), self._rotation,
                                    self.intrinsics.focal_px)
 
+    def footprint_m(self, points_w: np.ndarray, normals_w: np.ndarray) -> np.ndarray:
+        """(N,) float64 ground sample distance in metres of world points with world-frame unit
+        normals ((N, 3) each; see :func:`pixel_footprint_m`); the points must lie in front."""
+        return pixel_footprint_m(self.to_camera_frame(points_w),
+                                 np.asarray(normals_w, dtype=np.float64) @ self._rotation.T,
+                                 self.intrinsics.focal_px)
+
     def pixel_rays_w(self, pixels: np.ndarray) -> np.ndarray:
         """(N, 2) pixel coordinates -> (N, 3) unit ray directions in the world frame."""
         pixels = np.asarray(pixels, dtype=np.float64)
@@ -246,6 +253,71 @@ def projection_jacobian(points_c: np.ndarray, rotation_cam_from_world: np.ndarra
     row_u = scale * (r0[None, :] - a[:, None] * r2[None, :])
     row_v = scale * (r1[None, :] - b[:, None] * r2[None, :])
     return np.stack([row_u, row_v], axis=1)
+
+
+def pixel_footprint_m(points_c: np.ndarray, normals_c: np.ndarray,
+                      focal_px: float) -> np.ndarray:
+    """Ground sample distance: the length on the surface that one pixel covers along its most
+    stretched direction, metres.
+
+    Derivation. The projection's Jacobian is ``A = (f / z) B`` with
+    ``B = [[1, 0, -a], [0, 1, -b]] R`` (a = x/z, b = y/z of the camera-frame point, see
+    :func:`projection_jacobian`). A step t along the surface (t perpendicular to the unit
+    normal n) moves the pixel by ``|A t|``, so one pixel spans ``1 / |A t|`` metres along t,
+    and the footprint's longest side is ``1 / sigma``, sigma = the smallest singular value of A
+    restricted to the surface's tangent plane: ``gsd = z / (f sqrt(lambda))`` with lambda the
+    smaller eigenvalue of the 2 x 2 form ``B^T B`` on that plane. In camera axes (where
+    ``B t = (t_x - a t_z, t_y - b t_z)``) ``B^T B`` has rank 2, its null vector the ray
+    ``q = (a, b, 1)``, and its non-zero eigenvalues multiply to ``det(B B^T) = |q|^2``; on the
+    plane normal to n its determinant is therefore ``D = |q|^2 (n . q / |q|)^2 = (n . q)^2``.
+    With the form's entries p, s, r in an orthonormal tangent basis (t1, t2), the larger
+    eigenvalue is ``(p + s + sqrt((p - s)^2 + 4 r^2)) / 2`` and lambda = D / that: no
+    difference of near-equal numbers where the two eigenvalues meet (a surface parallel to
+    the image plane), where the trace-and-determinant root would lose half the digits.
+
+    Checks (tests/test_camera.py, against a singular value decomposition too): a surface
+    parallel to the image plane (n = (0, 0, 1) in camera axes) anywhere in the image gives
+    p = s = 1, r = 0, D = 1, gsd = z / f, the footprint of a nadir camera over flat ground, the
+    same in the corner as in the centre; a plane tilted by theta on the optical axis gives
+    ``z / (f cos theta)``. The simpler ``z / (f |n . r|)`` (r the unit ray) bounds it from
+    above: equal on the optical axis, up to 1 / cos(phi) too large at phi off the axis
+    (``h / (f cos phi)`` over flat ground). A grazing view (n . q = 0) gives ``inf``.
+
+    Parameters
+    ----------
+    points_c : (N, 3) float, camera-frame points (OpenCV axes, metres), z > 0
+    normals_c : (N, 3) float, unit surface normals in camera axes (either sign); a zero
+        vector (an ill-defined normal, :meth:`nbvplan.scene.Scene.vertex_normals`) counts as
+        a surface facing the camera: gsd = z / f
+
+    Returns
+    -------
+    (N,) float64, metres per pixel. :func:`nbvplan.kernels._footprint` is the same
+    arithmetic for one vertex.
+    """
+    points = np.asarray(points_c, dtype=np.float64)
+    normals = np.asarray(normals_c, dtype=np.float64)
+    z = points[:, 2]
+    a, b = points[:, 0] / z, points[:, 1] / z
+    nx, ny, nz = normals[:, 0], normals[:, 1], normals[:, 2]
+    # t1 = n x (the axis least aligned with n), t2 = n x t1: an orthonormal tangent basis.
+    least = np.argmin(np.abs(normals), axis=1)
+    zero = np.zeros_like(nx)
+    t1 = np.where((least == 0)[:, None], np.column_stack([zero, nz, -ny]),
+                  np.where((least == 1)[:, None], np.column_stack([-nz, zero, nx]),
+                           np.column_stack([ny, -nx, zero])))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = t1 / np.sqrt(t1[:, 0] ** 2 + t1[:, 1] ** 2 + t1[:, 2] ** 2)[:, None]
+        t2 = np.column_stack([ny * t1[:, 2] - nz * t1[:, 1], nz * t1[:, 0] - nx * t1[:, 2],
+                              nx * t1[:, 1] - ny * t1[:, 0]])
+        u1, v1 = t1[:, 0] - a * t1[:, 2], t1[:, 1] - b * t1[:, 2]
+        u2, v2 = t2[:, 0] - a * t2[:, 2], t2[:, 1] - b * t2[:, 2]
+        p, s, r = u1 * u1 + v1 * v1, u2 * u2 + v2 * v2, u1 * u2 + v1 * v2
+        largest = 0.5 * (p + s + np.sqrt((p - s) ** 2 + 4.0 * r * r))
+        det = (a * nx + b * ny + nz) ** 2
+        gsd = z / (focal_px * np.sqrt(det / largest))
+    ill_defined = (nx == 0.0) & (ny == 0.0) & (nz == 0.0)
+    return np.where(ill_defined, z / focal_px, np.where(det > 0.0, gsd, np.inf))
 
 
 ROLL_FREE_COS_PITCH = 1e-9

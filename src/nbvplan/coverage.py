@@ -32,9 +32,11 @@ that colouring needs no matplotlib import."""
 
 def view_counts(scene: Scene, cameras: Sequence[Camera],
                 segment_epsilon: float = DEFAULT_SEGMENT_EPSILON,
-                n_threads: int | None = None) -> np.ndarray:
-    """(N,) int64: for every mesh vertex, how many of ``cameras`` see it."""
-    return VertexVisibility(scene, None, segment_epsilon, n_threads).view_counts(cameras)
+                n_threads: int | None = None, max_gsd_m: float | None = None) -> np.ndarray:
+    """(N,) int64: for every mesh vertex, how many of ``cameras`` see it (with ``max_gsd_m``,
+    at a ground sample distance of at most that many metres: the planner's resolution rule)."""
+    return VertexVisibility(scene, None, segment_epsilon, n_threads,
+                            max_gsd_m).view_counts(cameras)
 
 
 def coverage_shares(counts: np.ndarray) -> dict[str, float]:

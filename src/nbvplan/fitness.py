@@ -247,6 +247,7 @@ class CoverageState:
         out = np.zeros(len(centres))
 
         n_rows = len(table_rows)
+        max_gsd = math.inf if visibility.max_gsd_m is None else float(visibility.max_gsd_m)
         arguments = (self.alpha, self.information, self.log_det, intrinsics.focal_px,
                      self.prior.eps)
 
@@ -266,7 +267,8 @@ class CoverageState:
             table_fitness_batch(visibility.sorted_points_w, state_index, table_rows,
                                 cells.start, cells.stop, cells.centres, cells.radii,
                                 centres[part], normals[part], rotations[part], MIN_DEPTH_M,
-                                table.codes, DEPTH_OF_CODE, table.grid, code, *arguments,
+                                visibility.sorted_normals_w, max_gsd, table.codes,
+                                DEPTH_OF_CODE, table.grid, code, *arguments,
                                 values, requests, counts[0:1], pending, counts[1:2])
             return values, requests[:counts[0]], pending, counts[1:2]
 

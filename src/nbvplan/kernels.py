@@ -35,9 +35,10 @@ _REQUESTED = 1
 
 @njit(cache=True, nogil=True, fastmath=False)
 def table_fitness_batch(points, subset_index, table_rows, cell_start, cell_stop, cell_centres,
-                        cell_radii, centres, normals, rotations, min_depth, codes, depth_of_code,
-                        grid, kind, alpha, information, log_det, focal, eps, out, requests,
-                        n_requests, pending, n_pending):  # pragma: no cover
+                        cell_radii, centres, normals, rotations, min_depth, surface_normals,
+                        max_gsd, codes, depth_of_code, grid, kind, alpha, information, log_det,
+                        focal, eps, out, requests, n_requests, pending,
+                        n_pending):  # pragma: no cover
     """Estimated J_v or J_d gain of P candidate cameras from the depth table, into ``out`` (P,).
 
     Parameters
@@ -50,6 +51,10 @@ def table_fitness_batch(points, subset_index, table_rows, cell_start, cell_stop,
     centres : (P, 3) camera centres; normals : (P, 5, 3) inward frustum normals (row 0 forward);
     rotations : (P, 3, 3) R_cam_from_world
     min_depth : near-plane distance along the forward axis, metres
+    surface_normals : (K, 3) float64 unit vertex normals in cell order, world frame (zero where
+        ill-defined); read only when ``max_gsd`` is finite
+    max_gsd : the resolution rule, metres: a vertex whose ground sample distance
+        (:func:`_footprint`) exceeds it is not seen and its bin never requested; ``inf`` = off
     codes : (G * G, R) uint8 depth table, bin-major (bin (i, j) is row i * G + j); codes 0
         (not cast) and 1 (requested) have no distance yet; written: 0 -> 1 for the bins this
         call requests
@@ -77,8 +82,9 @@ def table_fitness_batch(points, subset_index, table_rows, cell_start, cell_stop,
     for p in range(centres.shape[0]):
         out[p] = _one_camera(p, points, subset_index, table_rows, cell_start, cell_stop,
                              cell_centres, cell_radii, centres[p], normals[p], rotations[p],
-                             min_depth, codes, depth_of_code, grid, kind, alpha, information,
-                             log_det, focal, eps, requests, n_requests, pending, n_pending)
+                             min_depth, surface_normals, max_gsd, codes, depth_of_code, grid,
+                             kind, alpha, information, log_det, focal, eps, requests,
+                             n_requests, pending, n_pending)
 
 
 @njit(cache=True, nogil=True, fastmath=False)
@@ -144,11 +150,51 @@ def _gain(kind, index, ox, oy, oz, rotation, alpha, information, log_det, focal,
     return math.log(max(det, 2.2250738585072014e-308)) - log_det[index]
 
 
+@njit(cache=True, nogil=True, fastmath=False, inline="always")
+def _footprint(ox, oy, oz, rotation, nwx, nwy, nwz, focal):  # pragma: no cover
+    """Ground sample distance in metres of a vertex at offset ``o`` (vertex - camera) with
+    world-frame unit normal ``nw`` (zero: ill-defined, facing the camera): the arithmetic of
+    camera.pixel_footprint_m for one vertex."""
+    cx = rotation[0, 0] * ox + rotation[0, 1] * oy + rotation[0, 2] * oz
+    cy = rotation[1, 0] * ox + rotation[1, 1] * oy + rotation[1, 2] * oz
+    cz = rotation[2, 0] * ox + rotation[2, 1] * oy + rotation[2, 2] * oz
+    if nwx == 0.0 and nwy == 0.0 and nwz == 0.0:
+        return cz / focal
+    a = cx / cz
+    b = cy / cz
+    nx = rotation[0, 0] * nwx + rotation[0, 1] * nwy + rotation[0, 2] * nwz
+    ny = rotation[1, 0] * nwx + rotation[1, 1] * nwy + rotation[1, 2] * nwz
+    nz = rotation[2, 0] * nwx + rotation[2, 1] * nwy + rotation[2, 2] * nwz
+    det = (a * nx + b * ny + nz) ** 2
+    if not det > 0.0:
+        return math.inf
+    if abs(nx) <= abs(ny) and abs(nx) <= abs(nz):
+        t1x, t1y, t1z = 0.0, nz, -ny
+    elif abs(ny) <= abs(nz):
+        t1x, t1y, t1z = -nz, 0.0, nx
+    else:
+        t1x, t1y, t1z = ny, -nx, 0.0
+    length = math.sqrt(t1x ** 2 + t1y ** 2 + t1z ** 2)
+    t1x, t1y, t1z = t1x / length, t1y / length, t1z / length
+    t2x = ny * t1z - nz * t1y
+    t2y = nz * t1x - nx * t1z
+    t2z = nx * t1y - ny * t1x
+    u1 = t1x - a * t1z
+    v1 = t1y - b * t1z
+    u2 = t2x - a * t2z
+    v2 = t2y - b * t2z
+    p = u1 * u1 + v1 * v1
+    s = u2 * u2 + v2 * v2
+    r = u1 * u2 + v1 * v2
+    largest = 0.5 * (p + s + math.sqrt((p - s) ** 2 + 4.0 * r * r))
+    return cz / (focal * math.sqrt(det / largest))
+
+
 @njit(cache=True, nogil=True, fastmath=False)
 def _one_camera(p, points, subset_index, table_rows, cell_start, cell_stop, cell_centres,
-                cell_radii, centre, normals, rotation, min_depth, codes, depth_of_code, grid,
-                kind, alpha, information, log_det, focal, eps, requests, n_requests, pending,
-                n_pending):  # pragma: no cover
+                cell_radii, centre, normals, rotation, min_depth, surface_normals, max_gsd,
+                codes, depth_of_code, grid, kind, alpha, information, log_det, focal, eps,
+                requests, n_requests, pending, n_pending):  # pragma: no cover
     lengths = np.empty(5)
     for j in range(5):
         lengths[j] = math.sqrt(normals[j, 0] ** 2 + normals[j, 1] ** 2 + normals[j, 2] ** 2)
@@ -186,6 +232,10 @@ def _one_camera(p, points, subset_index, table_rows, cell_start, cell_stop, cell
                     continue
                 if not ox * normals[4, 0] + oy * normals[4, 1] + oz * normals[4, 2] > 0.0:
                     continue
+            if max_gsd < math.inf and not _footprint(
+                    ox, oy, oz, rotation, surface_normals[row, 0], surface_normals[row, 1],
+                    surface_normals[row, 2], focal) <= max_gsd:
+                continue
             table_row = table_rows[row]
             k = _bin(ox, oy, oz, grid)
             code = codes[k, table_row]
@@ -217,7 +267,8 @@ def warm_up() -> None:
     for kind in (VISIBILITY, GEOMETRY):
         out = np.zeros(1)
         table_fitness_batch(points, index, index, index, index + 1, points.copy(), np.ones(1),
-                            centres, normals, rotations, 1e-3, codes, depth_of_code, 2, kind,
+                            centres, normals, rotations, 1e-3, np.zeros((0, 3)), np.inf,
+                            codes, depth_of_code, 2, kind,
                             np.ones(1), np.zeros((1, 6)), np.zeros(1), 100.0, 1.0, out,
                             pairs.copy(), count.copy(), pairs, count)
         table_fitness_pending(points, index, index, centres, rotations, codes, depth_of_code,

@@ -47,6 +47,9 @@ DEFAULT_CLEARANCE_M = 5.0
 DEFAULT_BAND_HEIGHT_M = 20.0
 """... up to this much higher, and never more than ``DEFAULT_MAX_AGL_M`` above the ground
 beneath (see :mod:`nbvplan.altitude`)."""
+MAX_GSD_M = 1000.0
+"""Largest accepted resolution rule, metres per pixel (beyond it the rule is a unit mistake,
+not a limit)."""
 DEFAULT_PITCH_RANGE_DEG = (-90.0, -20.0)
 """Default gimbal pitch range of the search, degrees: nadir up to 20 degrees below the
 horizon."""
@@ -89,9 +92,16 @@ class PlannerConfig:
     """Unless ``exact``: the search scores candidates on a spatially stratified sample of this
     many vertices of the region of interest (its sum scaled up to the whole region), and
     re-scores its finalists on every vertex. 0 = every vertex."""
+    max_gsd_m: float | None = None
+    """The resolution rule, metres per pixel: a camera sees a vertex only where its ground
+    sample distance there (:func:`nbvplan.camera.pixel_footprint_m`) is at most this, in J_v,
+    J_d, the view counts m_i of the initial and placed cameras, the depth-table search and the
+    exact re-scores alike. None = off (the paper's rule: any pixel counts)."""
 
     def __post_init__(self) -> None:
         check_choice("fitness", self.fitness, FITNESS_KINDS)
+        if self.max_gsd_m is not None:
+            check_number("max_gsd_m", self.max_gsd_m, 0.0, MAX_GSD_M, low_open=True)
         check_number("segment_epsilon", self.segment_epsilon, 0.0, 0.1, low_open=True,
                      high_open=True)
         for name, low, high in (("finalists", 1, 10_000), ("exact_finalists", 1, 10_000),
@@ -121,6 +131,9 @@ class PlannedView:
     """Candidate poses scored to find this view."""
     candidate_index: int | None = None
     """Index into the candidate list, for brute force."""
+    max_gsd_m: float | None = None
+    """The resolution rule ``n_seen``, ``n_newly_seen`` and ``fitness`` were counted under
+    (:attr:`PlannerConfig.max_gsd_m`); None: off."""
 
 
 @dataclass(frozen=True)
@@ -240,7 +253,8 @@ class _GreedyState:
                  roi: str):
         self.config = config
         self.visibility = VertexVisibility(scene, roi_vertex_ids(scene, roi),
-                                           config.segment_epsilon, config.n_threads)
+                                           config.segment_epsilon, config.n_threads,
+                                           config.max_gsd_m)
         self.coverage = CoverageState(self.visibility.points_w, config.weights, config.prior)
         self.initial = tuple(initial)
         for camera, seen in zip(self.initial, self.visibility.visible_batch(self.initial),
@@ -266,7 +280,8 @@ class _GreedyState:
         newly = int(np.count_nonzero(self.coverage.view_counts[seen] == 0))
         self.coverage.add_view(camera, seen)
         view = PlannedView(step=step, camera=camera, fitness=fitness,
-                           n_seen=len(seen), n_newly_seen=newly, **details)
+                           n_seen=len(seen), n_newly_seen=newly,
+                           max_gsd_m=self.config.max_gsd_m, **details)
         self.views.append(view)
         return view
 
@@ -309,7 +324,8 @@ class _SampledScorer:
         self.sample = stratified_sample(full, config.search_vertices)
         self.visibility = (full if len(self.sample) == full.n_points else
                            VertexVisibility(full.scene, full.vertex_ids[self.sample],
-                                            config.segment_epsilon, config.n_threads))
+                                            config.segment_epsilon, config.n_threads,
+                                            config.max_gsd_m))
         self.scale = full.n_points / max(len(self.sample), 1)
         # Index into the coverage state of each sampled vertex, in the sample's cell order.
         self.state_index = self.sample[self.visibility.sorted_subset_index]

@@ -20,6 +20,11 @@ DEFAULT_SEGMENT_EPSILON = 1e-4
 """Segments to vertices are shortened by this fraction of their length, so that a vertex's own
 faces (which contain the segment's end point) never count as occluders."""
 
+NORMAL_AGREEMENT = 0.3
+"""A vertex has a normal when the area-weighted sum of its faces' unit normals is at least this
+share of their total area: below it the faces point opposite ways (a double-sided card, a
+fold sharper than about 145 degrees) and no one surface direction describes the vertex."""
+
 
 class FaceLabel(IntEnum):
     """What a face is, where the scene knows it (simulated forests do; photogrammetry does not)."""
@@ -159,6 +164,33 @@ class Scene:
         face_priority = np.repeat(priority[self.face_labels], 3)
         np.maximum.at(best, self.faces.ravel(), face_priority)
         return inverse[best]
+
+    def vertex_normals(self) -> np.ndarray:
+        """(N, 3) float64 unit vertex normals, world frame, built once and kept in ``cache``.
+
+        Each vertex's normal is the sum of its faces' unit normals weighted by their areas (the
+        faces' cross products, summed and normalised), in the direction the faces' winding
+        gives. Where the faces disagree (the sum is shorter than :data:`NORMAL_AGREEMENT` of
+        their total area) and at vertices of no face, the normal is the zero vector: ill-defined
+        (see :func:`nbvplan.camera.pixel_footprint_m`, which treats such a vertex as facing
+        the camera). The sign does not matter to its users.
+        """
+        normals = self.cache.get("vertex_normals")
+        if normals is None:
+            corners = self.vertices_m[self.faces]
+            doubled = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+            summed = np.zeros((self.n_vertices, 3))
+            area = np.zeros(self.n_vertices)
+            for k in range(3):
+                np.add.at(summed, self.faces[:, k], doubled)
+                np.add.at(area, self.faces[:, k], np.linalg.norm(doubled, axis=1))
+            length = np.linalg.norm(summed, axis=1)
+            defined = (length > 0.0) & (length >= NORMAL_AGREEMENT * area)
+            normals = np.zeros((self.n_vertices, 3))
+            normals[defined] = summed[defined] / length[defined, None]
+            normals.setflags(write=False)
+            normals = self.cache.setdefault("vertex_normals", normals)
+        return normals
 
     def segments_occluded(self, origins_w: np.ndarray, targets_w: np.ndarray,
                           epsilon: float = DEFAULT_SEGMENT_EPSILON) -> np.ndarray:

@@ -21,7 +21,8 @@ from typing import TypeVar
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from nbvplan.camera import Camera
+from nbvplan.camera import Camera, pixel_footprint_m
+from nbvplan.checks import check_number
 from nbvplan.errors import InputError
 from nbvplan.scene import DEFAULT_SEGMENT_EPSILON, Scene
 
@@ -100,10 +101,16 @@ class VertexVisibility:
         into this subset.
     epsilon : relative shortening of each camera-to-vertex segment
     n_threads : threads over the cameras of a batch (Embree releases the GIL); None = all cores
+    max_gsd_m : the resolution rule, metres; None = off (the paper's rule). A camera sees a
+        vertex only where its ground sample distance there (:func:`nbvplan.camera.
+        pixel_footprint_m`, with the scene's vertex normals) is at most this, on the exact
+        path (:meth:`visible` and everything built on it) and the depth table's
+        (:meth:`estimated_visible`, the kernels through :attr:`sorted_normals_w`) alike
     """
 
     def __init__(self, scene: Scene, vertex_ids: np.ndarray | None = None,
-                 epsilon: float = DEFAULT_SEGMENT_EPSILON, n_threads: int | None = None):
+                 epsilon: float = DEFAULT_SEGMENT_EPSILON, n_threads: int | None = None,
+                 max_gsd_m: float | None = None):
         self.scene = scene
         if vertex_ids is None:
             vertex_ids = np.arange(scene.n_vertices)
@@ -117,6 +124,29 @@ class VertexVisibility:
         # The vertices in cell order, so a frustum's surviving cells are runs of rows.
         self._sorted_points_w = np.ascontiguousarray(self.points_w[cells.order])
         self._sorted_vertex_ids = self.vertex_ids[cells.order]
+        self.max_gsd_m = (None if max_gsd_m is None else
+                          check_number("max_gsd_m", max_gsd_m, 0.0, low_open=True))
+        self._sorted_normals_w = (np.zeros((0, 3)) if max_gsd_m is None else
+                                  np.ascontiguousarray(
+                                      scene.vertex_normals()[self._sorted_vertex_ids]))
+
+    @property
+    def sorted_normals_w(self) -> np.ndarray:
+        """(K, 3) float64 unit vertex normals in cell order (zero where ill-defined), world
+        frame; (0, 3) when the resolution rule is off."""
+        return self._sorted_normals_w
+
+    def _resolved(self, camera: Camera, rows: np.ndarray, offsets: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+        """The rows (and offsets) of :meth:`_frustum_rows` where the camera's ground sample
+        distance is at most ``max_gsd_m``; all of them when the rule is off."""
+        if self.max_gsd_m is None or len(rows) == 0:
+            return rows, offsets
+        rotation = camera.rotation_cam_from_world
+        gsd = pixel_footprint_m(offsets @ rotation.T, self._sorted_normals_w[rows] @ rotation.T,
+                                camera.intrinsics.focal_px)
+        keep = gsd <= self.max_gsd_m
+        return rows[keep], offsets[keep]
 
     @property
     def n_points(self) -> int:
@@ -170,8 +200,10 @@ class VertexVisibility:
         return np.sort(self._cells.order[self._frustum_rows(camera)[0]])
 
     def visible(self, camera: Camera) -> np.ndarray:
-        """(V,) int64 sorted indices (into the subset) of the vertices the camera sees."""
-        rows, offsets = self._frustum_rows(camera)
+        """(V,) int64 sorted indices (into the subset) of the vertices the camera sees (and, with
+        ``max_gsd_m``, resolves finely enough)."""
+        # Too coarse vertices are dropped before their rays are cast.
+        rows, offsets = self._resolved(camera, *self._frustum_rows(camera))
         if len(rows) == 0:
             return rows
         origin = self.scene.to_engine_frame(camera.center_w)
@@ -190,7 +222,7 @@ class VertexVisibility:
         indices : (V,) int64 subset indices of the vertices with a non-zero estimate
         weights : (V,) float64 in (0, 1]: the estimated probability that each is visible
         """
-        rows, offsets = self._frustum_rows(camera)
+        rows, offsets = self._resolved(camera, *self._frustum_rows(camera))
         weights = table.visible_fraction(self._sorted_vertex_ids[rows], offsets)
         keep = weights > 0.0
         return self._cells.order[rows[keep]], weights[keep]

@@ -48,7 +48,7 @@ def option_name(field: str, renames: Mapping[str, str] | None = None) -> str:
     if renames and field in renames:
         return renames[field]
     name = field.removeprefix("n_")
-    for unit in ("_m", "_deg", "_s"):
+    for unit in ("_m", "_cm", "_deg", "_s"):
         name = name.removesuffix(unit)
     return "--" + name.replace("_", "-")
 
@@ -287,6 +287,12 @@ PresetOption = Annotated[str | None, typer.Option(
     "--camera", help="The drone camera, a preset (nbvplan cameras presets lists them, e.g. "
     "m30t-thermal): the camera of the planned photos, and of sources without intrinsics "
     "(unless --camera-model gives them).")]
+MaxGsdOption = Annotated[float | None, typer.Option(
+    "--max-gsd", metavar="CM", help="Resolution on the ground, centimetres per pixel: a "
+    "camera counts as seeing a vertex only where its ground sample distance there (the "
+    "footprint of one pixel at that distance and incidence, along its longest side) is at "
+    "most this; J_v, J_d, the view counts and the coverage layers all use it. Default: off "
+    "(the paper's rule: any pixel counts).")]
 ThreadsOption = Annotated[int | None, typer.Option("--threads", help="Threads (default: all "
                                                                       "cores).")]
 CrsOption = Annotated[str | None, typer.Option(

@@ -27,6 +27,7 @@ from nbvplan.cli.common import (
     Fitness,
     GroundOption,
     LazyProgress,
+    MaxGsdOption,
     MeshArgument,
     OffsetOption,
     OriginOption,
@@ -139,6 +140,7 @@ def plan(
                                      "ground (where people lie).")] = Roi[PLAN_DEFAULTS.roi],
     ground: GroundOption = PLAN_DEFAULTS.model.ground,
     canopy: CanopyOption = Canopy[PLAN_DEFAULTS.model.canopy],
+    max_gsd: MaxGsdOption = PLAN_DEFAULTS.max_gsd_cm,
     threads: ThreadsOption = None,
     exact: ExactOption = False,
     search_vertices: Annotated[int, typer.Option(
@@ -168,7 +170,8 @@ def plan(
             pitch_range_deg=parse_numbers(pitch_range, 2, "--pitch-range"), roi=roi.value,
             model=scene_model(ground, canopy), evolution=evolution, exact=exact,
             search_vertices=search_vertices, n_threads=threads, seed=seed, segments=segments,
-            camera=camera, ground_cells=GroundOptions(cell_m=cell, p_view=p_view))
+            camera=camera, max_gsd_cm=max_gsd,
+            ground_cells=GroundOptions(cell_m=cell, p_view=p_view))
     source = camera_source(cameras, camera_model, origin, crs, offset, camera)
     with LazyProgress() as progress, warnings_as_lines():
         run = run_plan(mesh, source, options, out, resume,
@@ -208,6 +211,7 @@ def select(
                    ] = Roi[SELECT_DEFAULTS.roi],
     ground: GroundOption = SELECT_DEFAULTS.model.ground,
     canopy: CanopyOption = Canopy[SELECT_DEFAULTS.model.canopy],
+    max_gsd: MaxGsdOption = SELECT_DEFAULTS.max_gsd_cm,
     threads: ThreadsOption = None,
     resume: ResumeOption = False,
     seed: Annotated[int, typer.Option("--seed", help="Unused by brute force; accepted for "
@@ -225,7 +229,7 @@ def select(
         check_integer("seed", seed, 0)
         options = SelectOptions(views=views, fitness=fitness.value, roi=roi.value,
                                 model=scene_model(ground, canopy), n_threads=threads,
-                                segments=segments,
+                                segments=segments, max_gsd_cm=max_gsd,
                                 ground_cells=GroundOptions(cell_m=cell, p_view=p_view))
     placed = camera_source(cameras, camera_model, origin, crs, offset, camera)
     pool = camera_source(candidates, camera_model, origin, crs, offset, camera)
@@ -263,6 +267,7 @@ def coverage(
     p_view: PViewOption = COVERAGE_DEFAULTS.ground.p_view,
     ground: GroundOption = COVERAGE_DEFAULTS.model.ground,
     canopy: CanopyOption = Canopy[COVERAGE_DEFAULTS.model.canopy],
+    max_gsd: MaxGsdOption = COVERAGE_DEFAULTS.max_gsd_cm,
     threads: ThreadsOption = None,
     seed: Annotated[int, typer.Option("--seed", help="Unused (coverage is "
                                                      "deterministic).")] = 0,
@@ -280,7 +285,7 @@ def coverage(
         check_integer("seed", seed, 0)
         options = CoverageOptions(model=scene_model(ground, canopy),
                                   ground=GroundOptions(cell_m=cell, p_view=p_view),
-                                  n_threads=threads)
+                                  n_threads=threads, max_gsd_cm=max_gsd)
     source = camera_source(cameras, camera_model, origin, crs, offset)
     with warnings_as_lines():
         run = run_coverage(mesh, source, out, options, segments)

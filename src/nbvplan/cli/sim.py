@@ -24,6 +24,7 @@ from nbvplan.cli.common import (
     CamerasOption,
     ExactOption,
     LazyProgress,
+    MaxGsdOption,
     MeshArgument,
     OutFolderOption,
     ResumeOption,
@@ -243,6 +244,7 @@ def simulate(
         "extent (1 = the paper's one pixel; 4, 15, 25 = the Johnson criteria's detect, "
         "recognise, identify).")] = ",".join(str(e) for e in STUDY_DEFAULTS.detect_extent_px),
     camera: CameraOption = STUDY_DEFAULTS.camera,
+    max_gsd: MaxGsdOption = STUDY_DEFAULTS.max_gsd_cm,
     pose_noise: Annotated[str | None, typer.Option(
         "--pose-noise", help="SIGMA_M,SIGMA_DEG: also judge the views as a drone flies them, "
         "each pose off by Gaussian errors (x, y: SIGMA_M; z: half of it; gimbal pitch and "
@@ -279,7 +281,7 @@ def simulate(
                           exact),
             models=_parse_list(model), reconstruction_canopy=canopy, forest=forest_config,
             detect_extent_px=_parse_extents(detect_extent), camera=camera,
-            pose_noise=parse_numbers(pose_noise, 2, "--pose-noise"))
+            pose_noise=parse_numbers(pose_noise, 2, "--pose-noise"), max_gsd_cm=max_gsd)
         if jobs is not None:
             check_integer("jobs", jobs, 1)
     command = "nbvplan simulate " + " ".join(a for a in sys.argv[2:] if a != "--resume") \

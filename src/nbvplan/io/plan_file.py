@@ -2,8 +2,9 @@
 
 ``plan.json`` is an ordinary camera file: the cameras that were already placed (as they came
 in), then the planned ones with ``role: planned``, ``step`` and ``fitness``, plus per-view numbers
-as extra keys (``n_seen``, ``n_newly_seen``, ``n_evaluations`` and the search ``history`` as
-[max, mean] per generation), so a plan can be fed back to plan more views.
+as extra keys (``n_seen``, ``n_newly_seen``, ``n_evaluations``, the search ``history`` as
+[max, mean] per generation and, when the plan had one, its resolution rule ``max_gsd_cm``),
+so a plan can be fed back to plan more views.
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ def planned_record(view: PlannedView) -> CameraRecord:
     """The camera-file record of one planned view."""
     extra = {"n_seen": view.n_seen, "n_newly_seen": view.n_newly_seen,
              "n_evaluations": view.n_evaluations}
+    if view.max_gsd_m is not None:
+        extra["max_gsd_cm"] = round(100.0 * view.max_gsd_m, 9)
     if view.history:
         extra["history"] = [[g.max_fitness, g.mean_fitness] for g in view.history]
     return CameraRecord(camera=view.camera, role="planned", step=view.step,
@@ -41,11 +44,13 @@ def planned_view(record: CameraRecord, source: str = "") -> PlannedView:
         history = tuple(GenerationStats(generation, float(best), float(mean))
                         for generation, (best, mean) in enumerate(extra.get("history", ())))
         counts = {key: int(extra[key]) for key in ("n_seen", "n_newly_seen", "n_evaluations")}
+        max_gsd_m = (None if extra.get("max_gsd_cm") is None
+                     else float(extra["max_gsd_cm"]) / 100.0)
     except (KeyError, TypeError, ValueError) as exc:
         raise InputError(source, f"{where}.extra", f"lacks the planner's numbers ({exc})"
                          ) from None
     return PlannedView(step=record.step, camera=record.camera, fitness=record.fitness,
-                       history=history, **counts)
+                       history=history, max_gsd_m=max_gsd_m, **counts)
 
 
 def plan_camera_file(views: Sequence[PlannedView], intrinsics: Intrinsics,

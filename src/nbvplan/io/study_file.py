@@ -37,6 +37,8 @@ def _config_json(config: StudyConfig) -> dict:
         "seed": config.seed, "nadir_altitude_m": config.nadir_altitude_m,
         "pitch_range_deg": list(config.pitch_range_deg), "area_margin_m": config.area_margin_m,
         "resolution_scale": config.resolution_scale, "exact": config.exact,
+        # The resolution rule only when on: results of studies without it still resume.
+        **({} if config.max_gsd_cm is None else {"max_gsd_cm": config.max_gsd_cm}),
         "forest": asdict(config.forest), "evolution": asdict(config.evolution)}))
 
 
@@ -181,6 +183,10 @@ def summary_markdown(config: StudyConfig, results: Sequence[RunResult],
         lines += [f"Command: `{command}`", ""]
     if wall_s is not None:
         lines += [f"Wall time: {wall_s:.0f} s", ""]
+    if config.max_gsd_cm is not None:
+        lines += [f"Planned with the resolution rule: a view sees a vertex only at a ground "
+                  f"sample distance of at most {config.max_gsd_cm:g} cm (detection is judged "
+                  "by rendered pixels).", ""]
     lines += ["Targets seen by at least one camera (mean [min, max] over runs) after the "
               "initial 36 nadir views plus N added views:", ""]
     lines.append("| method | " + " | ".join(f"N = {v}" for v in views) + " |")

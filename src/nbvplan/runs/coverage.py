@@ -47,7 +47,7 @@ from nbvplan.io.gis import (
     write_unseen_layer,
 )
 from nbvplan.io.mesh import write_ply
-from nbvplan.planner import roi_vertex_ids
+from nbvplan.planner import MAX_GSD_M, roi_vertex_ids
 from nbvplan.runs.inputs import CameraSource, SceneModel, load_planning_inputs
 from nbvplan.scene import FaceLabel, Scene
 from nbvplan.segments import (
@@ -67,6 +67,14 @@ OUTPUT_KINDS = {".ply": "ply", ".tif": "tif", ".tiff": "tif", ".geojson": "geojs
 
 DEFAULT_CELL_M = 0.5
 """Default ground cell side of the GIS layers and the segment table, metres."""
+
+def gsd_limit_m(max_gsd_cm: float | None) -> float | None:
+    """The resolution rule of a ``max_gsd_cm`` option (centimetres per pixel, checked: > 0,
+    finite) in metres, as the core takes it; None (off) stays None."""
+    if max_gsd_cm is None:
+        return None
+    return check_number("max_gsd_cm", max_gsd_cm, 0.0, 100.0 * MAX_GSD_M, low_open=True) / 100.0
+
 
 NO_FRAME = ("a GIS layer needs the mesh frame's geography: give --origin LAT,LON,ALT (local "
             "ENU) or --crs EPSG:XXXX [--offset X,Y] (or a camera file that records its frame)")
@@ -98,8 +106,12 @@ class CoverageOptions:
     ground: GroundOptions = field(default_factory=GroundOptions)
     n_threads: int | None = None
     """Threads; None = every core. Never changes the counts."""
+    max_gsd_cm: float | None = None
+    """The resolution rule, centimetres per pixel: a camera counts for a vertex only where its
+    ground sample distance there is at most this (as ``plan --max-gsd`` plans); None = off."""
 
     def __post_init__(self) -> None:
+        gsd_limit_m(self.max_gsd_cm)
         if self.n_threads is not None:
             check_integer("n_threads", self.n_threads, 1)
 
@@ -254,10 +266,12 @@ def prepare_plan_segments(path: Path | None, scene: Scene, frame: MeshFrame | No
 
 def write_plan_segments(out_dir: Path, prepared: PlanSegments, scene: Scene,
                         placed: Sequence[Camera], added: Sequence[Camera],
-                        n_threads: int | None, title: str = "") -> tuple[Path, ...]:
+                        n_threads: int | None, title: str = "",
+                        max_gsd_m: float | None = None) -> tuple[Path, ...]:
     """The table and map of a plan's views (``after``) against the cameras placed before
-    them (``before``), into ``out_dir`` (:func:`write_segment_outputs`)."""
-    layers, descriptions = camera_layers(scene, placed, added, n_threads)
+    them (``before``), into ``out_dir`` (:func:`write_segment_outputs`); counted under the
+    plan's resolution rule ``max_gsd_m``."""
+    layers, descriptions = camera_layers(scene, placed, added, n_threads, max_gsd_m)
     coverage = prepared.ground.with_layers(layers, descriptions)
     rows = segment_rows(coverage, prepared.segments, prepared.options.p_view,
                         str(prepared.path))
@@ -266,10 +280,13 @@ def write_plan_segments(out_dir: Path, prepared: PlanSegments, scene: Scene,
 
 
 def camera_layers(scene: Scene, placed: Sequence[Camera], added: Sequence[Camera],
-                  n_threads: int | None) -> tuple[dict[str, np.ndarray], dict[str, str]]:
-    """Per-vertex counts ``before`` (``placed``) and ``after`` (``placed`` + ``added``)."""
-    before = view_counts(scene, list(placed), n_threads=n_threads)
-    after = before + (view_counts(scene, list(added), n_threads=n_threads) if added else 0)
+                  n_threads: int | None, max_gsd_m: float | None = None
+                  ) -> tuple[dict[str, np.ndarray], dict[str, str]]:
+    """Per-vertex counts ``before`` (``placed``) and ``after`` (``placed`` + ``added``), with
+    the resolution rule ``max_gsd_m`` (metres; None: off)."""
+    before = view_counts(scene, list(placed), n_threads=n_threads, max_gsd_m=max_gsd_m)
+    after = before + (view_counts(scene, list(added), n_threads=n_threads,
+                                  max_gsd_m=max_gsd_m) if added else 0)
     return ({"before": before, "after": np.asarray(after, dtype=np.int64)},
             {"before": f"the {len(placed)} cameras placed before the planned views",
              "after": f"with the {len(added)} planned views ({len(placed) + len(added)} "
@@ -295,7 +312,8 @@ def run_coverage(mesh: Path, cameras: CameraSource, out: Path, options: Coverage
     found = load_segments(segments, frame, mesh) if segments is not None else ()
     planned = [r.camera for r in camera_file.cameras if r.role == "planned"]
     others = [r.camera for r in camera_file.cameras if r.role != "planned"]
-    vertex_layers, descriptions = camera_layers(scene, others, planned, options.n_threads)
+    vertex_layers, descriptions = camera_layers(scene, others, planned, options.n_threads,
+                                                gsd_limit_m(options.max_gsd_cm))
     counts = vertex_layers["after"]
     ground = None
     rows: tuple[SegmentCoverage, ...] = ()

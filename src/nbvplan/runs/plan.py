@@ -39,6 +39,7 @@ from nbvplan.planner import (
 from nbvplan.runs.coverage import (
     GroundOptions,
     check_segments_path,
+    gsd_limit_m,
     prepare_plan_segments,
     write_plan_segments,
 )
@@ -93,6 +94,10 @@ class PlanOptions:
     camera: str | None = None
     """The camera that takes the planned photos: a :data:`~nbvplan.camera_presets.PRESETS`
     name; None: the camera file's intrinsics."""
+    max_gsd_cm: float | None = None
+    """The resolution rule, centimetres per pixel: a view sees a vertex only where its ground
+    sample distance there is at most this, in the fitness, the view counts and the segment
+    table (:attr:`~nbvplan.planner.PlannerConfig.max_gsd_m`); None = off (the paper's rule)."""
     n_threads: int | None = None
     """Threads; None = every core. Never changes the plan."""
     seed: int = 0
@@ -113,6 +118,7 @@ class PlanOptions:
         check_number("margin_m", self.margin_m, 0.0, MAX_MARGIN_M)
         check_number("clearance_m", self.clearance_m, 0.0, 1000.0)
         check_number("max_agl_m", self.max_agl_m, 0.0, 10_000.0, low_open=True)
+        gsd_limit_m(self.max_gsd_cm)
         if self.z_range_m is not None and self.agl_range_m is not None:
             raise InputError("", "agl_range_m", "give --z-range or --agl-range, not both")
         if self.agl_range_m is not None:
@@ -129,7 +135,8 @@ class PlanOptions:
 
     def planner_config(self) -> PlannerConfig:
         return PlannerConfig(fitness=self.fitness, n_threads=self.n_threads, exact=self.exact,
-                             evolution=self.evolution, search_vertices=self.search_vertices)
+                             evolution=self.evolution, search_vertices=self.search_vertices,
+                             max_gsd_m=gsd_limit_m(self.max_gsd_cm))
 
     def fingerprint_options(self) -> dict:
         """The options that change the plan, as JSON types (threads do not)."""
@@ -141,8 +148,14 @@ class PlanOptions:
                 "population": self.evolution.population,
                 "generations": self.evolution.generations, "roi": self.roi,
                 "exact": self.exact, "search_vertices": self.search_vertices, "seed": self.seed,
-                "camera": self.camera,
+                "camera": self.camera, **max_gsd_fingerprint(self.max_gsd_cm),
                 **self.model.fingerprint_options()}
+
+
+def max_gsd_fingerprint(max_gsd_cm: float | None) -> dict:
+    """The resolution rule's fingerprint entry: none when off, so that the checkpoints of runs
+    from before the rule existed still resume."""
+    return {} if max_gsd_cm is None else {"max_gsd_cm": float(max_gsd_cm)}
 
 
 class PlanListener:
@@ -227,7 +240,7 @@ def run_plan(mesh: Path, cameras: CameraSource, options: PlanOptions, out: Path,
                                        [r.camera for r in placed],
                                        [v.camera for v in plan.views], options.n_threads,
                                        f"Ground coverage: before and after {len(plan.views)} "
-                                       "planned views")
+                                       "planned views", gsd_limit_m(options.max_gsd_cm))
     return PlanRun(plan, out_dir, written)
 
 

@@ -27,6 +27,7 @@ from nbvplan.planner import ROI_KINDS, Plan, PlannedView, PlannerConfig, select_
 from nbvplan.runs.coverage import (
     GroundOptions,
     check_segments_path,
+    gsd_limit_m,
     prepare_plan_segments,
     write_plan_segments,
 )
@@ -39,6 +40,7 @@ from nbvplan.runs.inputs import (
 from nbvplan.runs.plan import (
     PlanListener,
     input_files,
+    max_gsd_fingerprint,
     source_fingerprint_options,
     write_plan_outputs,
 )
@@ -60,6 +62,9 @@ class SelectOptions:
     """What the planner makes of the mesh: the ground under it and its canopy."""
     n_threads: int | None = None
     """Threads; None = every core."""
+    max_gsd_cm: float | None = None
+    """The resolution rule, centimetres per pixel (as ``plan``'s): in the fitness, the view
+    counts, the coverage files and the segment table; None = off."""
     segments: Path | None = None
     """Search segments (GeoJSON or KML polygons) to write the table for."""
     ground_cells: GroundOptions = field(default_factory=GroundOptions)
@@ -70,6 +75,7 @@ class SelectOptions:
         check_segments_path(self.segments)
         check_choice("fitness", self.fitness, FITNESS_KINDS)
         check_choice("roi", self.roi, ROI_KINDS)
+        gsd_limit_m(self.max_gsd_cm)
         if self.n_threads is not None:
             check_integer("n_threads", self.n_threads, 1)
 
@@ -110,11 +116,14 @@ def run_select(mesh: Path, cameras: CameraSource, candidates: CameraSource,
     pool = [r.camera for r in candidate_file.cameras if r.camera.name not in placed_names]
     if not pool:
         raise InputError(str(candidates.path), "cameras", "every candidate is already placed")
-    config = PlannerConfig(fitness=options.fitness, n_threads=options.n_threads)
+    max_gsd_m = gsd_limit_m(options.max_gsd_cm)
+    config = PlannerConfig(fitness=options.fitness, n_threads=options.n_threads,
+                           max_gsd_m=max_gsd_m)
     fingerprint = input_fingerprint(
         "select", [*input_files(mesh, cameras, options.model), candidates.path], {
             "views": options.views, "fitness": options.fitness, "roi": options.roi,
-            **options.model.fingerprint_options(), **source_fingerprint_options(cameras)})
+            **max_gsd_fingerprint(options.max_gsd_cm), **options.model.fingerprint_options(),
+            **source_fingerprint_options(cameras)})
     done: list[PlannedView] = []
     if resume:
         index_of = {camera.name: i for i, camera in enumerate(pool)}
@@ -134,24 +143,27 @@ def run_select(mesh: Path, cameras: CameraSource, candidates: CameraSource,
     write_ranking_csv(out_dir / "ranking.csv", plan)
     written.append(out_dir / "ranking.csv")
     shares, coverage_files = write_selection_coverage(out_dir, inputs.scene, plan,
-                                                      options.n_threads)
+                                                      options.n_threads, max_gsd_m)
     if segments is not None:
         coverage_files += write_plan_segments(
             out_dir, segments, inputs.scene, [r.camera for r in placed],
             [v.camera for v in plan.views], options.n_threads,
-            f"Ground coverage: before and after {len(plan.views)} selected photos")
+            f"Ground coverage: before and after {len(plan.views)} selected photos", max_gsd_m)
     return SelectRun(plan, len(pool), len(candidate_file.cameras) - len(pool), *shares,
                      out_dir, (*written, *coverage_files))
 
 
-def write_selection_coverage(out_dir: Path, scene: Scene, plan: Plan, n_threads: int | None
+def write_selection_coverage(out_dir: Path, scene: Scene, plan: Plan, n_threads: int | None,
+                             max_gsd_m: float | None = None
                              ) -> tuple[tuple[float, float], tuple[Path, ...]]:
-    """Coverage of the initial cameras and of initial + selected: a coloured PLY of each and
-    the two top-down pictures side by side; returns the share of vertices each sees."""
+    """Coverage of the initial cameras and of initial + selected (under the resolution rule
+    ``max_gsd_m``, metres; None: off): a coloured PLY of each and the two top-down pictures
+    side by side; returns the share of vertices each sees."""
     from nbvplan.report.figures import coverage_figure
 
-    before = view_counts(scene, plan.initial, n_threads=n_threads)
-    after = before + view_counts(scene, [v.camera for v in plan.views], n_threads=n_threads)
+    before = view_counts(scene, plan.initial, n_threads=n_threads, max_gsd_m=max_gsd_m)
+    after = before + view_counts(scene, [v.camera for v in plan.views], n_threads=n_threads,
+                                 max_gsd_m=max_gsd_m)
     scale = max(int(after.max()), 1)
     written = []
     for name, counts in (("coverage_initial.ply", before), ("coverage_selected.ply", after)):

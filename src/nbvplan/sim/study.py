@@ -18,13 +18,14 @@ import numpy as np
 
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.camera_presets import camera_preset
-from nbvplan.checks import check_choice, check_integer, check_numbers
+from nbvplan.checks import check_choice, check_integer, check_number, check_numbers
 from nbvplan.errors import InputError
 from nbvplan.ground import GroundModel, estimate_ground
 from nbvplan.optimize import EvolutionConfig
 from nbvplan.planner import (
     DEFAULT_AREA_MARGIN_M,
     DEFAULT_PITCH_RANGE_DEG,
+    MAX_GSD_M,
     PlannerConfig,
     default_bounds,
     plan_views,
@@ -105,6 +106,11 @@ class StudyConfig:
     exact: bool = False
     """Plan with the exact search (rays to every vertex for every candidate) instead of the
     default sampled search."""
+    max_gsd_cm: float | None = None
+    """The planned methods' resolution rule, centimetres per pixel: they plan as if a view saw
+    a vertex only where its ground sample distance there is at most this
+    (:attr:`~nbvplan.planner.PlannerConfig.max_gsd_m`); None = off. Detection is still judged
+    by rendered pixels; the baselines do not change."""
     nadir_altitude_m: float = DEFAULT_NADIR_ALTITUDE_M
     """Altitude of the initial grid and of the nadir and oblique baselines, above ground."""
     pitch_range_deg: tuple[float, float] = DEFAULT_PITCH_RANGE_DEG
@@ -145,6 +151,8 @@ class StudyConfig:
                              f"least one, got {extents!r}")
         for extent in extents:
             check_integer("detect_extent_px", extent, 1, 10_000)
+        if self.max_gsd_cm is not None:
+            check_number("max_gsd_cm", self.max_gsd_cm, 0.0, 100.0 * MAX_GSD_M, low_open=True)
         if not (0.0 <= self.area_margin_m <= 1000.0):
             raise InputError("", "area_margin_m", "must be in [0, 1000] metres")
         if not (self.resolution_scale > 0):
@@ -262,7 +270,9 @@ def run_once(config: StudyConfig, run: int, n_threads: int | None = 1,
                 kind, roi = PLANNED_METHODS[method]
                 plan = plan_views(scene, initial, intrinsics, config.views, model_bounds, rng,
                                   PlannerConfig(fitness=kind, evolution=config.evolution,
-                                                n_threads=n_threads, exact=config.exact),
+                                                n_threads=n_threads, exact=config.exact,
+                                                max_gsd_m=None if config.max_gsd_cm is None
+                                                else config.max_gsd_cm / 100.0),
                                   roi=roi,
                                   on_view=None if on_view is None else
                                   (lambda view, name=name: on_view(name, view.step)))
