@@ -15,6 +15,7 @@ Cases (20-view plans from the 36 nadir cameras, default pose box unless said):
 
 Usage: python benchmarks/plan_speed.py [--cases default,below-canopy,hills] [--seeds 0,1,2]
        [--views 20] [--fitness visibility] [--paths default,exact] [--threads 2]
+       [--max-gsd CM]   (both paths plan under the resolution rule of ``plan --max-gsd``)
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ CASES = {
 
 
 def one_plan(case: str, fitness: str, exact: bool, views: int, seed: int, threads: int,
-             queue) -> None:
+             max_gsd_m: float | None, queue) -> None:
     config, z_range = CASES[case]
     forest = generate_forest(config, np.random.default_rng(seed))
     intrinsics = default_intrinsics()
@@ -60,7 +61,8 @@ def one_plan(case: str, fitness: str, exact: bool, views: int, seed: int, thread
     first = []
     plan = plan_views(forest.scene, initial, intrinsics, views, bounds,
                       np.random.default_rng(seed + 1),
-                      PlannerConfig(fitness=fitness, exact=exact, n_threads=threads),
+                      PlannerConfig(fitness=fitness, exact=exact, n_threads=threads,
+                                    max_gsd_m=max_gsd_m),
                       on_view=lambda view: first or first.append(time.perf_counter() - start))
     wall = time.perf_counter() - start
     usage = resource.getrusage(resource.RUSAGE_SELF)
@@ -89,12 +91,15 @@ def main() -> None:
     parser.add_argument("--fitness", default="visibility")
     parser.add_argument("--paths", default="default,exact")
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--max-gsd", type=float, default=None, metavar="CM")
     args = parser.parse_args()
+    max_gsd_m = None if args.max_gsd is None else args.max_gsd / 100.0
     paths = args.paths.split(",")
     seeds = [int(s) for s in args.seeds.split(",")]
-    print(f"{args.views}-view plans, {args.threads} threads; wall from the pose box to the last "
-          "view (the depth table's rays included); 'J' is the exact fitness the views reached "
-          "(J_v: sum of the views' gains; J_d: gain over the initial cameras)", flush=True)
+    rule = "" if max_gsd_m is None else f", --max-gsd {args.max_gsd:g}"
+    print(f"{args.views}-view plans, {args.threads} threads{rule}; wall from the pose box to "
+          "the last view (the depth table's rays included); 'J' is the exact fitness the views "
+          "reached (J_v: sum of the views' gains; J_d: gain over the initial cameras)", flush=True)
     print(f"{'case':>12} {'fitness':>10} {'seed':>4} {'path':>6} {'faces':>7} {'wall s':>7} "
           f"{'first s':>7} {'cpu s':>7} {'peak MB':>7} {'J':>10}", flush=True)
     summary = []
@@ -104,7 +109,8 @@ def main() -> None:
             for seed in seeds:
                 for path in paths:
                     wall, first, cpu, peak, reached, faces, search = measure(
-                        case, fitness, path == "exact", args.views, seed, args.threads)
+                        case, fitness, path == "exact", args.views, seed, args.threads,
+                        max_gsd_m)
                     rows[path].append((wall, first, reached))
                     print(f"{case:>12} {fitness:>10} {seed:>4} {search:>6} {faces:>7} "
                           f"{wall:>7.1f} {first:>7.2f} {cpu:>7.1f} {peak:>7.0f} "

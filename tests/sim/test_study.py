@@ -212,3 +212,22 @@ def test_unreachable_scheduler_is_an_input_error():
     pytest.importorskip("dask.distributed")
     with pytest.raises(InputError, match="scheduler"):
         run_study(dataclasses.replace(TINY, runs=1), scheduler="tcp://127.0.0.1:9")
+
+
+def test_max_gsd_changes_the_planned_views_only_and_is_kept_with_the_results(tmp_path):
+    from nbvplan.io.study_file import read_results_json, read_study_config, write_results_json
+
+    config = dataclasses.replace(TINY, runs=1, methods=("visibility", "oblique-grid"),
+                                 max_gsd_cm=3.0)
+    ruled, free = run_once(config, 0), run_once(dataclasses.replace(config, max_gsd_cm=None), 0)
+    assert ruled.methods["visibility"].cameras != free.methods["visibility"].cameras
+    assert ruled.methods["oblique-grid"].cameras == free.methods["oblique-grid"].cameras
+    path = tmp_path / "results.json"
+    write_results_json(path, config, [ruled])
+    assert read_study_config(path) == config
+    assert read_results_json(path, config)[0].methods["visibility"].cameras == \
+        ruled.methods["visibility"].cameras
+    with pytest.raises(InputError, match="other options"):
+        read_results_json(path, dataclasses.replace(config, max_gsd_cm=4.0))
+    with pytest.raises(InputError, match="max_gsd_cm"):
+        StudyConfig(max_gsd_cm=0.0)
