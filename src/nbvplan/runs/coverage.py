@@ -9,6 +9,9 @@ see it (exact visibility, :func:`nbvplan.coverage.view_counts`) and writes, by t
   ground there (:mod:`nbvplan.segments`, :func:`nbvplan.io.gis.write_coverage_geotiff`);
 - ``.geojson``, ``.kml``: the ground that no camera sees, as WGS84 polygons with their area.
 
+With ``max_gsd_cm`` (``--max-gsd``) every count, layer and table uses the planner's resolution
+rule: a camera counts for a vertex only where its ground sample distance there is at most that.
+
 The ground (:func:`ground_faces`): the mesh's faces labelled ground (a simulated forest's, or
 the ground model's with ``--ground``, which the planning scene labels so), else the faces
 whose corners are all ground by the lowest-surface rule of ``--roi ground``
