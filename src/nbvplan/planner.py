@@ -55,6 +55,9 @@ DEFAULT_CLEARANCE_M = 5.0
 DEFAULT_BAND_HEIGHT_M = 20.0
 """... up to this much higher, and never more than ``DEFAULT_MAX_AGL_M`` above the ground
 beneath (see :mod:`nbvplan.altitude`)."""
+MAX_GSD_M = 1000.0
+"""Largest accepted resolution rule, metres per pixel (beyond it the rule is a unit mistake,
+not a limit)."""
 DEFAULT_PITCH_RANGE_DEG = (-90.0, -20.0)
 """Default gimbal pitch range of the search, degrees: nadir up to 20 degrees below the
 horizon."""
@@ -111,9 +114,16 @@ class PlannerConfig:
     drone is told to fly. None: each candidate is scored as it is."""
     robust_copies: int = DEFAULT_ROBUST_COPIES
     """Perturbed copies per candidate with ``robust``."""
+    max_gsd_m: float | None = None
+    """The resolution rule, metres per pixel: a camera sees a vertex only where its ground
+    sample distance there (:func:`nbvplan.camera.pixel_footprint_m`) is at most this, in J_v,
+    J_d, the view counts m_i of the initial and placed cameras, the depth-table search and the
+    exact re-scores alike. None = off (the paper's rule: any pixel counts)."""
 
     def __post_init__(self) -> None:
         check_choice("fitness", self.fitness, FITNESS_KINDS)
+        if self.max_gsd_m is not None:
+            check_number("max_gsd_m", self.max_gsd_m, 0.0, MAX_GSD_M, low_open=True)
         check_number("segment_epsilon", self.segment_epsilon, 0.0, 0.1, low_open=True,
                      high_open=True)
         for name, low, high in (("finalists", 1, 10_000), ("exact_finalists", 1, 10_000),
@@ -149,6 +159,9 @@ class PlannedView:
     robust_fitness: float | None = None
     """With ``PlannerConfig.robust``: the mean exact fitness of the perturbed copies this
     view was chosen by (``fitness`` is that of the pose itself); None without."""
+    max_gsd_m: float | None = None
+    """The resolution rule ``n_seen``, ``n_newly_seen`` and ``fitness`` were counted under
+    (:attr:`PlannerConfig.max_gsd_m`); None: off."""
 
 
 @dataclass(frozen=True)
@@ -273,7 +286,8 @@ class _GreedyState:
                  roi: str, prior: np.ndarray | None = None):
         self.config = config
         self.visibility = VertexVisibility(scene, roi_vertex_ids(scene, roi),
-                                           config.segment_epsilon, config.n_threads)
+                                           config.segment_epsilon, config.n_threads,
+                                           config.max_gsd_m)
         weight = None
         if prior is not None:
             prior = np.asarray(prior, dtype=np.float64)
@@ -307,7 +321,8 @@ class _GreedyState:
         newly = int(np.count_nonzero(self.coverage.view_counts[seen] == 0))
         self.coverage.add_view(camera, seen)
         view = PlannedView(step=step, camera=camera, fitness=fitness,
-                           n_seen=len(seen), n_newly_seen=newly, **details)
+                           n_seen=len(seen), n_newly_seen=newly,
+                           max_gsd_m=self.config.max_gsd_m, **details)
         self.views.append(view)
         return view
 
@@ -418,7 +433,8 @@ class _SampledScorer:
         self.sample = stratified_sample(full, config.search_vertices)
         self.visibility = (full if len(self.sample) == full.n_points else
                            VertexVisibility(full.scene, full.vertex_ids[self.sample],
-                                            config.segment_epsilon, config.n_threads))
+                                            config.segment_epsilon, config.n_threads,
+                                            config.max_gsd_m))
         self.scale = full.n_points / max(len(self.sample), 1)
         # Index into the coverage state of each sampled vertex, in the sample's cell order.
         self.state_index = self.sample[self.visibility.sorted_subset_index]

@@ -24,6 +24,7 @@ from nbvplan.cli.common import (
     CamerasOption,
     ExactOption,
     LazyProgress,
+    MaxGsdOption,
     MeshArgument,
     OutFolderOption,
     PriorDiscountKind,
@@ -247,6 +248,7 @@ def simulate(
         "extent (1 = the paper's one pixel; 4, 15, 25 = the Johnson criteria's detect, "
         "recognise, identify).")] = ",".join(str(e) for e in STUDY_DEFAULTS.detect_extent_px),
     camera: CameraOption = STUDY_DEFAULTS.camera,
+    max_gsd: MaxGsdOption = STUDY_DEFAULTS.max_gsd_cm,
     pose_noise: Annotated[str | None, typer.Option(
         "--pose-noise", help="SIGMA_M,SIGMA_DEG: also judge the views as a drone flies them, "
         "each pose off by Gaussian errors (x, y: SIGMA_M; z: half of it; gimbal pitch and "
@@ -304,7 +306,7 @@ def simulate(
             pose_noise=parse_numbers(pose_noise, 2, "--pose-noise"),
             prior_rings_m=parse_numbers(prior_rings, 4, "--prior-rings"),
             robust=parse_numbers(robust, 2, "--robust"), robust_copies=robust_copies,
-            prior_discount=prior_discount.value, p_view=p_view)
+            prior_discount=prior_discount.value, p_view=p_view, max_gsd_cm=max_gsd)
         if jobs is not None:
             check_integer("jobs", jobs, 1)
     command = "nbvplan simulate " + " ".join(a for a in sys.argv[2:] if a != "--resume") \

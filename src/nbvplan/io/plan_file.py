@@ -5,7 +5,8 @@ in), then the planned ones with ``role: planned``, ``step`` and ``fitness``, plu
 as extra keys (``n_seen``, ``n_newly_seen``, ``n_evaluations`` and the search ``history`` as
 [max, mean] per generation; ``prior``: the lost-person prior the plan weighted its fitness
 by, when it had one; for a robust plan ``robust``: its ``sigma_m``, ``sigma_deg``, ``copies``
-and the view's ``mean_fitness`` over them), so a plan can be fed back to plan more views.
+and the view's ``mean_fitness`` over them; when the plan had one, its resolution rule
+``max_gsd_cm``), so a plan can be fed back to plan more views.
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ def planned_record(view: PlannedView, prior: Mapping | None = None,
                    "n_evaluations": view.n_evaluations}
     if prior is not None:
         extra["prior"] = dict(prior)
+    if view.max_gsd_m is not None:
+        extra["max_gsd_cm"] = round(100.0 * view.max_gsd_m, 9)
     if view.history:
         extra["history"] = [[g.max_fitness, g.mean_fitness] for g in view.history]
     if robust is not None and view.robust_fitness is not None:
@@ -53,11 +56,14 @@ def planned_view(record: CameraRecord, source: str = "") -> PlannedView:
         counts = {key: int(extra[key]) for key in ("n_seen", "n_newly_seen", "n_evaluations")}
         robust = extra.get("robust")
         robust_fitness = None if robust is None else float(robust["mean_fitness"])
+        max_gsd_m = (None if extra.get("max_gsd_cm") is None
+                     else float(extra["max_gsd_cm"]) / 100.0)
     except (KeyError, TypeError, ValueError) as exc:
         raise InputError(source, f"{where}.extra", f"lacks the planner's numbers ({exc})"
                          ) from None
     return PlannedView(step=record.step, camera=record.camera, fitness=record.fitness,
-                       history=history, robust_fitness=robust_fitness, **counts)
+                       history=history, robust_fitness=robust_fitness, max_gsd_m=max_gsd_m,
+                       **counts)
 
 
 def plan_camera_file(views: Sequence[PlannedView], intrinsics: Intrinsics,

@@ -40,6 +40,7 @@ from nbvplan.planner import (
 from nbvplan.runs.coverage import (
     GroundOptions,
     check_segments_path,
+    gsd_limit_m,
     prepare_plan_segments,
     write_plan_segments,
 )
@@ -100,6 +101,10 @@ class PlanOptions:
     camera: str | None = None
     """The camera that takes the planned photos: a :data:`~nbvplan.camera_presets.PRESETS`
     name; None: the camera file's intrinsics."""
+    max_gsd_cm: float | None = None
+    """The resolution rule, centimetres per pixel: a view sees a vertex only where its ground
+    sample distance there is at most this, in the fitness, the view counts and the segment
+    table (:attr:`~nbvplan.planner.PlannerConfig.max_gsd_m`); None = off (the paper's rule)."""
     n_threads: int | None = None
     """Threads; None = every core. Never changes the plan."""
     seed: int = 0
@@ -122,6 +127,7 @@ class PlanOptions:
         check_number("margin_m", self.margin_m, 0.0, MAX_MARGIN_M)
         check_number("clearance_m", self.clearance_m, 0.0, 1000.0)
         check_number("max_agl_m", self.max_agl_m, 0.0, 10_000.0, low_open=True)
+        gsd_limit_m(self.max_gsd_cm)
         if self.z_range_m is not None and self.agl_range_m is not None:
             raise InputError("", "agl_range_m", "give --z-range or --agl-range, not both")
         if self.agl_range_m is not None:
@@ -142,7 +148,8 @@ class PlanOptions:
                              evolution=self.evolution, search_vertices=self.search_vertices,
                              robust=self.robust, robust_copies=self.robust_copies,
                              prior_discount=self.prior.planner_discount(
-                                 self.ground_cells.p_view))
+                                 self.ground_cells.p_view),
+                             max_gsd_m=gsd_limit_m(self.max_gsd_cm))
 
     def robust_record(self) -> tuple[float, float, int] | None:
         """(sigma_m, sigma_deg, copies) of a robust plan, as plan.json records them."""
@@ -158,11 +165,17 @@ class PlanOptions:
                 "population": self.evolution.population,
                 "generations": self.evolution.generations, "roi": self.roi,
                 "exact": self.exact, "search_vertices": self.search_vertices, "seed": self.seed,
-                "camera": self.camera,
+                "camera": self.camera, **max_gsd_fingerprint(self.max_gsd_cm),
                 # Only where set: plans made before --robust existed still resume.
                 **({} if self.robust is None else {"robust": list(self.robust_record())}),
                 **self.model.fingerprint_options(),
                 **self.prior.fingerprint_options(self.ground_cells.p_view)}
+
+
+def max_gsd_fingerprint(max_gsd_cm: float | None) -> dict:
+    """The resolution rule's fingerprint entry: none when off, so that the checkpoints of runs
+    from before the rule existed still resume."""
+    return {} if max_gsd_cm is None else {"max_gsd_cm": float(max_gsd_cm)}
 
 
 class PlanListener:
@@ -253,7 +266,7 @@ def run_plan(mesh: Path, cameras: CameraSource, options: PlanOptions, out: Path,
                                        [r.camera for r in placed],
                                        [v.camera for v in plan.views], options.n_threads,
                                        f"Ground coverage: before and after {len(plan.views)} "
-                                       "planned views")
+                                       "planned views", gsd_limit_m(options.max_gsd_cm))
     return PlanRun(plan, out_dir, written)
 
 
