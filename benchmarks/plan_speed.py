@@ -17,6 +17,7 @@ Usage: python benchmarks/plan_speed.py [--cases default,below-canopy,hills] [--s
        [--views 20] [--fitness visibility] [--paths default,exact] [--threads 2]
        [--search-vertices 16384]
        [--max-gsd CM]   (both paths plan under the resolution rule of ``plan --max-gsd``)
+       [--search-seed 1]   (the search's seed is the forest's plus this)
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ CASES = {
 
 
 def one_plan(case: str, fitness: str, exact: bool, views: int, seed: int, threads: int,
-             search_vertices: int, max_gsd_m: float | None, queue) -> None:
+             search_vertices: int, max_gsd_m: float | None, search_seed: int, queue) -> None:
     config, z_range = CASES[case]
     forest = generate_forest(config, np.random.default_rng(seed))
     intrinsics = default_intrinsics()
@@ -61,7 +62,7 @@ def one_plan(case: str, fitness: str, exact: bool, views: int, seed: int, thread
     bounds = default_bounds(forest.scene, z_range_m=z_range)
     first = []
     plan = plan_views(forest.scene, initial, intrinsics, views, bounds,
-                      np.random.default_rng(seed + 1),
+                      np.random.default_rng(seed + search_seed),
                       PlannerConfig(fitness=fitness, exact=exact, n_threads=threads,
                                     search_vertices=search_vertices, max_gsd_m=max_gsd_m),
                       on_view=lambda view: first or first.append(time.perf_counter() - start))
@@ -95,6 +96,9 @@ def main() -> None:
     parser.add_argument("--search-vertices", type=int, default=DEFAULT_SEARCH_VERTICES,
                         help="The default path's sample (0: every vertex of the region).")
     parser.add_argument("--max-gsd", type=float, default=None, metavar="CM")
+    parser.add_argument("--search-seed", type=int, default=1,
+                        help="The search's generator is seeded with the forest's seed plus this "
+                        "(another value: another draw of the same search, to measure its spread).")
     args = parser.parse_args()
     max_gsd_m = None if args.max_gsd is None else args.max_gsd / 100.0
     paths = args.paths.split(",")
@@ -113,7 +117,7 @@ def main() -> None:
                 for path in paths:
                     wall, first, cpu, peak, reached, faces, search = measure(
                         case, fitness, path == "exact", args.views, seed, args.threads,
-                        args.search_vertices, max_gsd_m)
+                        args.search_vertices, max_gsd_m, args.search_seed)
                     rows[path].append((wall, first, reached))
                     print(f"{case:>12} {fitness:>10} {seed:>4} {search:>6} {faces:>7} "
                           f"{wall:>7.1f} {first:>7.2f} {cpu:>7.1f} {peak:>7.0f} "
