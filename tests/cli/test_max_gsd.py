@@ -98,3 +98,25 @@ def test_resume_refuses_a_changed_max_gsd(inputs, tmp_path):
         refused = run(*base, "--resume", *other)
         assert refused.exit_code == 2 and "other inputs or options" in refused.output
     assert run(*base, "--resume", "--max-gsd", LIMIT_CM).exit_code == 0
+
+
+def test_the_report_counts_coverage_under_the_plans_rule(inputs, tmp_path):
+    from nbvplan.coverage import coverage_shares
+
+    mesh, cams = inputs
+    out = tmp_path / "out"
+    result = run("plan", mesh, "--cameras", cams, "--views", 1, "--out", out,
+                 "--max-gsd", LIMIT_CM, *FAST)
+    assert result.exit_code == 0, result.output
+    page = tmp_path / "report.html"
+    result = run("report", out, "--mesh", mesh, "--out", page)
+    assert result.exit_code == 0, result.output
+    text = page.read_text()
+    assert f"at most {LIMIT_CM:g} cm" in text
+    initial = [r.camera for r in read_camera_file(cams).cameras]
+    ruled = coverage_shares(VertexVisibility(toy_forest(), max_gsd_m=LIMIT_CM / 100)
+                            .view_counts(initial))
+    free = coverage_shares(VertexVisibility(toy_forest()).view_counts(initial))
+    # The "initial only" row: seen by 0 cameras, under the rule and not without it.
+    assert f"<td>initial only</td><td>{100 * ruled['0']:.1f} %</td>" in text
+    assert f"{100 * ruled['0']:.1f}" != f"{100 * free['0']:.1f}"

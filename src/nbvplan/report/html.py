@@ -135,6 +135,8 @@ class ReportInputs:
     """Further lines shown under the title."""
     max_faces: int = DEFAULT_MAX_FACES
     """Most triangles sent to the browser (see :func:`decimate_for_browser`)."""
+    max_gsd_m: float | None = None
+    """The resolution rule the counts follow (``--max-gsd``), metres; None: any pixel counts."""
 
     def __post_init__(self) -> None:
         n_vertices = len(self.vertices_m)
@@ -475,8 +477,12 @@ def _coverage_section(inputs: ReportInputs) -> str:
             seen = float(np.mean(ground > 0)) if len(ground) else 0.0
             cells.append(f"{100 * seen:.1f} %")
         body.append(cells)
+    rule = ("" if inputs.max_gsd_m is None else
+            f", a camera counting only where one pixel covers at most "
+            f"{100 * inputs.max_gsd_m:g} cm, as the views were planned (--max-gsd)")
     return ("<section><h2>Coverage</h2><p>Share of mesh vertices by how many cameras see them"
-            " (exact visibility on the full mesh).</p>" + _table(head, body) + "</section>")
+            f" (exact visibility on the full mesh{rule}).</p>" + _table(head, body)
+            + "</section>")
 
 
 def _cameras_section(inputs: ReportInputs) -> str:

@@ -10,8 +10,10 @@ Where the page's content comes from:
   with :func:`nbvplan.sim.study.make_forest`; the page shows that run's initial cameras and each
   method's views (one method at a time in the 3D view). ``--mesh`` replaces the regenerated
   forest. ``summary.md`` is shown as a table.
-- Coverage: exact visibility of every mesh vertex from every camera (as ``nbvplan coverage``);
-  views without the planner's ``n_newly_seen`` (study methods) get it counted the same way.
+- Coverage: exact visibility of every mesh vertex from every camera (as ``nbvplan coverage``),
+  under the resolution rule the views were planned with (``--max-gsd``, as plan.json or the
+  study recorded it); views without the planner's ``n_newly_seen`` (study methods) get it
+  counted the same way.
 - Renders: meshes with face labels (the simulator's) get an image of every camera at
   :data:`RENDER_SCALE` of its size; a regenerated forest's images show its hidden targets.
 - Route: :func:`nbvplan.flight.plan_route` orders each set's planned views from the take-off
@@ -122,7 +124,7 @@ def run_report(folder: Path, out: Path, mesh: Path | None = None,
         view_sets=view_sets, ground_vertex_ids=_ground_vertex_ids(scene),
         figures=figures, ranking_csv=ranking_csv, summary_md=summary_md,
         segments_csv=segments_csv, segments_map_png=segments_map,
-        mesh_source=content.mesh_source, max_faces=max_faces)
+        mesh_source=content.mesh_source, max_faces=max_faces, max_gsd_m=content.max_gsd_m)
     page = report_html(inputs)
     write_text_atomic(out, page)
     return ReportRun(out, len(page.encode("utf-8")), len(content.initial),
@@ -146,6 +148,18 @@ class _FolderContent:
     initial_counts: np.ndarray | None = None
     """(N,) int: per vertex, how many initial cameras see it (filled in by _with_coverage)."""
     mesh_source: str = ""
+    max_gsd_m: float | None = None
+    """The resolution rule the views were planned under (``--max-gsd``), which the coverage
+    counts follow too; None: off."""
+
+
+def _recorded_max_gsd_m(records) -> float | None:
+    """The resolution rule a plan's planned views recorded (``max_gsd_cm``), in metres; None
+    where they recorded none, or different ones (plans of several runs on one another: then
+    every pixel counts, as ``nbvplan coverage`` counts without ``--max-gsd``)."""
+    limits = {r.extra.get("max_gsd_cm") for r in records}
+    limit = limits.pop() if len(limits) == 1 else None
+    return None if limit is None else float(limit) / 100.0
 
 
 def _plan_folder(folder: Path, mesh: Path | None) -> _FolderContent:
@@ -168,7 +182,8 @@ def _plan_folder(folder: Path, mesh: Path | None) -> _FolderContent:
     return _FolderContent(
         title=f"nbvplan {command}: {folder.resolve().name}", scene=scene, initial=initial,
         view_sets=(ViewSet("plan", views, no_counts),),
-        render_scene=scene if scene.face_labels is not None else None, mesh_source=str(mesh))
+        render_scene=scene if scene.face_labels is not None else None, mesh_source=str(mesh),
+        max_gsd_m=_recorded_max_gsd_m(planned))
 
 
 def _study_folder(folder: Path, mesh: Path | None) -> _FolderContent:
@@ -215,13 +230,14 @@ def _study_folder(folder: Path, mesh: Path | None) -> _FolderContent:
     return _FolderContent(
         title=f"nbvplan study: {folder.resolve().name}", scene=scene, initial=initial,
         view_sets=tuple(view_sets), render_scene=render_scene,
-        face_target_ids=face_target_ids, mesh_source=mesh_source)
+        face_target_ids=face_target_ids, mesh_source=mesh_source,
+        max_gsd_m=None if config.max_gsd_cm is None else config.max_gsd_cm / 100.0)
 
 
 def _with_coverage(content: _FolderContent, on_task: TaskStarter) -> _FolderContent:
     """Per vertex camera counts of the initial cameras and of each view set; each view's newly
     seen vertices where the folder did not have them (views counted in planned order)."""
-    visibility = VertexVisibility(content.scene)
+    visibility = VertexVisibility(content.scene, max_gsd_m=content.max_gsd_m)
     n_cameras = len(content.initial) + sum(len(s.planned) for s in content.view_sets)
     advance = on_task("coverage", n_cameras)
     initial_counts = visibility.view_counts([c.camera for c in content.initial])
