@@ -123,6 +123,7 @@ def test_bad_camera_files_exit_2_with_one_line(inputs, tmp_path, case):
     (["--pitch-range", "-100,0"], "pitch-range"),
     (["--population", "1"], "--population"),
     (["--search-vertices", "-1"], "--search-vertices"),
+    (["--table-grid", "1"], "--table-grid"),
     (["--clearance", "-2"], "--clearance"),
 ])
 def test_bad_options_exit_2(inputs, tmp_path, args, needle):
@@ -212,3 +213,22 @@ def test_select_leaves_out_candidates_that_are_placed_already(inputs, tmp_path):
     assert "left out" in result.output
     ranking = (tmp_path / "sel" / "ranking.csv").read_text().splitlines()
     assert len(ranking) == 2 and "photo_9.jpg" in ranking[1]
+
+
+def test_table_grid_reaches_the_planner_and_the_fingerprint(inputs, tmp_path):
+    from nbvplan.runs.plan import PlanOptions
+    from nbvplan.visibility import DEFAULT_TABLE_GRID
+
+    assert "table_grid" not in PlanOptions().fingerprint_options()
+    assert PlanOptions().planner_config().table_grid == DEFAULT_TABLE_GRID
+    finer = PlanOptions(table_grid=32)
+    assert finer.fingerprint_options()["table_grid"] == 32
+    assert finer.planner_config().table_grid == 32
+    mesh, cams = inputs
+    out = tmp_path / "out"
+    first = run("plan", mesh, "--cameras", cams, "--views", 1, "--out", out, "--table-grid", 8,
+                *FAST)
+    assert first.exit_code == 0, first.output
+    # The same folder resumed with another grid is another plan: refused.
+    again = run("plan", mesh, "--cameras", cams, "--views", 1, "--out", out, "--resume", *FAST)
+    assert again.exit_code == 2, again.output

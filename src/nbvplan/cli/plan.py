@@ -157,6 +157,10 @@ def plan(
         "--search-vertices", help="Vertices the default search scores candidates on; 0 = "
         "every vertex (about 1.6x slower on the default forest, nearer --exact where large "
         "dense crowns make the sample noisy).")] = PLAN_DEFAULTS.search_vertices,
+    table_grid: Annotated[int, typer.Option(
+        "--table-grid", help="Direction bins per side of the default search's depth table; "
+        "32 halves its error among the crowns (a band below the canopy top: 0.990 of the exact "
+        "J_v against 0.984) for about 1.4x the time.")] = PLAN_DEFAULTS.table_grid,
     robust: RobustOption = None,
     robust_copies: RobustCopiesOption = PLAN_DEFAULTS.robust_copies,
     resume: ResumeOption = False,
@@ -181,7 +185,8 @@ def plan(
             max_agl_m=max_agl,
             pitch_range_deg=parse_numbers(pitch_range, 2, "--pitch-range"), roi=roi.value,
             model=scene_model(ground, canopy), evolution=evolution, exact=exact,
-            search_vertices=search_vertices, n_threads=threads, seed=seed, segments=segments,
+            search_vertices=search_vertices, table_grid=table_grid, n_threads=threads,
+            seed=seed, segments=segments,
             camera=camera, max_gsd_cm=max_gsd,
             ground_cells=GroundOptions(cell_m=cell, p_view=p_view),
             prior=prior_options(prior, prior_rings, prior_discount),
