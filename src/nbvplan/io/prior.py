@@ -18,12 +18,12 @@ from __future__ import annotations
 import math
 import os
 import re
-from pathlib import Path
 
 import numpy as np
 
 from nbvplan.errors import InputError
 from nbvplan.io.frames import MeshFrame
+from nbvplan.io.terrain import read_raster_band
 from nbvplan.prior import raster_cells
 
 IPP_PREFIX = "ipp:"
@@ -63,20 +63,9 @@ def read_prior_raster(path: str | os.PathLike, frame: MeshFrame,
         way there from WGS84), ``values`` (negative, NaN outside nodata, infinite, all 0),
         ``bounds`` (no point of the mesh falls on the raster).
     """
-    import rasterio
-    from rasterio.errors import RasterioError
-
     source = str(path)
-    if not Path(path).is_file():
-        raise InputError(source, "file", "does not exist or is not a file")
-    try:
-        with rasterio.open(path) as dataset:
-            crs = dataset.crs
-            transform = dataset.transform
-            bounds = dataset.bounds
-            values = dataset.read(1, masked=True).astype(np.float64)
-    except (RasterioError, OSError) as exc:
-        raise InputError(source, "file", f"not a readable raster ({_one_line(exc)})") from None
+    band = read_raster_band(path)
+    crs, transform, values = band.crs, band.transform, band.values
     if crs is None:
         raise InputError(source, "crs", "the raster has no CRS, so nothing says where it lies "
                          "(assign it with gdal_edit -a_srs)")
@@ -97,14 +86,14 @@ def read_prior_raster(path: str | os.PathLike, frame: MeshFrame,
     height, width = cells.shape
     on_raster = (columns >= 0) & (columns < width) & (rows >= 0) & (rows < height)
     if not on_raster.any():
+        from rasterio.transform import array_bounds
+
+        west, south, east, north = array_bounds(height, width, transform)
         low, high = xy.min(axis=0), xy.max(axis=0)
         raise InputError(source, "bounds", f"does not overlap the mesh: the raster covers "
-                         f"x {bounds.left:.6g}..{bounds.right:.6g}, y {bounds.bottom:.6g}.."
-                         f"{bounds.top:.6g}, the mesh x {low[0]:.6g}..{high[0]:.6g}, y "
+                         f"x {west:.6g}..{east:.6g}, y {south:.6g}..{north:.6g}, the mesh x "
+                         f"{low[0]:.6g}..{high[0]:.6g}, y "
                          f"{low[1]:.6g}..{high[1]:.6g} in its CRS (the mesh frame is "
                          f"{frame.describe()}: is that right?)")
     return raster_cells(cells, columns, rows)
 
-
-def _one_line(exc: BaseException) -> str:
-    return " ".join(str(exc).split())[:200]

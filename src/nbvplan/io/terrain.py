@@ -1,4 +1,5 @@
-"""Ground rasters: read and write a DTM GeoTIFF as a :class:`~nbvplan.ground.GroundModel`.
+"""Ground rasters: read and write a DTM GeoTIFF as a :class:`~nbvplan.ground.GroundModel`
+(and :func:`read_raster_band`, the band reader the lost-person prior's rasters share).
 
 Frames. The mesh frame is the frame of the scene's vertices. A georeferenced mesh (an
 OpenDroneMap ``*_geo`` mesh, say) lies in a projected CRS shifted by an offset, so that its
@@ -27,6 +28,8 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +42,52 @@ from nbvplan.io.atomic import atomic_output
 PIXEL_SQUARE_TOLERANCE = 1e-9
 """Largest relative difference between a raster's pixel width and height accepted as square
 (a GroundModel has one cell size)."""
+
+
+@dataclass(frozen=True, eq=False)
+class RasterBand:
+    """Band 1 of a raster as read, with where it lies."""
+
+    crs: object
+    """rasterio CRS, or None where the file has none."""
+    transform: object
+    """The affine pixel-to-CRS transform (GDAL's convention)."""
+    values: np.ndarray
+    """(H, W) float64 masked array: nodata masked."""
+
+
+def read_raster_band(path: str | os.PathLike, max_cells: int | None = None,
+                     size_field: str = "values",
+                     check_crs: Callable[[object], None] | None = None) -> RasterBand:
+    """Band 1 of the raster at ``path`` (anything GDAL reads), as float64 with nodata masked.
+
+    ``max_cells``: refuse (field ``size_field``) a raster of more pixels, before reading it;
+    None: any size. ``check_crs``: called with the raster's CRS (or None) before the pixels
+    are read, to refuse it early by raising InputError.
+
+    Raises InputError naming the file: ``file`` (missing, unreadable, not a raster),
+    ``size_field``, or what ``check_crs`` raises.
+    """
+    import rasterio  # imported here: GDAL takes a moment to load, and only the readers need it
+    from rasterio.errors import RasterioError
+
+    source = str(path)
+    if not Path(path).is_file():
+        raise InputError(source, "file", "does not exist or is not a file")
+    try:
+        with rasterio.open(path) as dataset:
+            width, height = dataset.width, dataset.height
+            if max_cells is not None and width * height > max_cells:
+                raise InputError(source, size_field, f"{width} x {height} pixels is more than "
+                                 f"{max_cells}")
+            if check_crs is not None:
+                check_crs(dataset.crs)
+            return RasterBand(crs=dataset.crs, transform=dataset.transform,
+                              values=dataset.read(1, masked=True).astype(np.float64))
+    except InputError:
+        raise
+    except (RasterioError, OSError) as exc:
+        raise InputError(source, "file", f"not a readable raster ({one_line(exc)})") from None
 
 
 def read_ground_raster(path: str | os.PathLike, *, crs: str | None,
@@ -65,28 +114,13 @@ def read_ground_raster(path: str | os.PathLike, *, crs: str | None,
         ``transform`` (rotated or sheared, non-square pixels), ``heights`` (every pixel
         nodata, infinite heights, too many pixels).
     """
-    import rasterio  # imported here: GDAL takes a moment to load, and only this reader needs it
-    from rasterio.errors import RasterioError
-
     source = str(path)
     offset = _offset(offset_m, source)
     wanted = _parse_crs(crs, source, "crs")
-    if not Path(path).is_file():
-        raise InputError(source, "file", "does not exist or is not a file")
-    try:
-        with rasterio.open(path) as dataset:
-            raster_crs = dataset.crs
-            transform = dataset.transform
-            width, height = dataset.width, dataset.height
-            if width * height > MAX_GRID_CELLS:
-                raise InputError(source, "heights", f"{width} x {height} pixels is more than "
-                                 f"{MAX_GRID_CELLS}")
-            _check_crs(raster_crs, wanted, source)
-            values = dataset.read(1, masked=True).astype(np.float64)
-    except InputError:
-        raise
-    except (RasterioError, OSError) as exc:
-        raise InputError(source, "file", f"not a readable raster ({_one_line(exc)})") from None
+    band = read_raster_band(path, MAX_GRID_CELLS, "heights",
+                            lambda raster_crs: _check_crs(raster_crs, wanted, source))
+    transform, values = band.transform, band.values
+    height = values.shape[0]
 
     if transform.b != 0 or transform.d != 0:
         raise InputError(source, "transform", "the raster is rotated or sheared; warp it "
@@ -155,7 +189,7 @@ def write_ground_raster(path: str | os.PathLike, model: GroundModel, *, crs: str
             with rasterio.open(tmp, "w", **profile) as dataset:
                 dataset.write(np.ascontiguousarray(model.heights_m[::-1]), 1)
     except (RasterioError, OSError) as exc:
-        raise InputError(source, "file", f"cannot write ({_one_line(exc)})") from None
+        raise InputError(source, "file", f"cannot write ({one_line(exc)})") from None
 
 
 def _parse_crs(crs: str | None, source: str, field: str):
@@ -171,7 +205,7 @@ def _parse_crs(crs: str | None, source: str, field: str):
     try:
         return CRS.from_user_input(crs)
     except CRSError as exc:
-        raise InputError(source, field, f"not a CRS ({_one_line(exc)})") from None
+        raise InputError(source, field, f"not a CRS ({one_line(exc)})") from None
 
 
 def _check_crs(raster_crs, wanted, source: str) -> None:
@@ -200,5 +234,6 @@ def _offset(offset_m, source: str) -> tuple[float, float]:
     return check_numbers("offset_m", offset_m, 2, source=source)
 
 
-def _one_line(exc: BaseException) -> str:
+def one_line(exc: BaseException) -> str:
+    """An exception's text on one line, at most 200 characters (for InputError messages)."""
     return " ".join(str(exc).split())[:200]
