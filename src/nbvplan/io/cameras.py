@@ -309,12 +309,18 @@ def _parse_json(text: str, source: str) -> CameraFile:
     return _build(source, lambda: CameraFile(default_intrinsics, tuple(records), frame=frame))
 
 
-def _parse_intrinsics(value: object, source: str, where: str) -> Intrinsics:
+def _check_object(value: object, source: str, where: str, keys) -> None:
+    """``value`` is a JSON object whose keys are all among ``keys`` (the first unknown one,
+    in sorted order, is named)."""
     if not isinstance(value, dict):
         raise InputError(source, where, f"must be an object, got {_json_type(value)}")
-    unknown = sorted(set(value) - _INTRINSICS_KEYS)
+    unknown = sorted(set(value) - set(keys))
     if unknown:
         raise InputError(source, f"{where}.{_key(unknown[0])}", "unknown key")
+
+
+def _parse_intrinsics(value: object, source: str, where: str) -> Intrinsics:
+    _check_object(value, source, where, _INTRINSICS_KEYS)
     for key in ("width_px", "height_px"):
         if key not in value:
             raise InputError(source, f"{where}.{key}", "missing")
@@ -349,11 +355,7 @@ def _parse_intrinsics(value: object, source: str, where: str) -> Intrinsics:
 
 
 def _parse_origin(value: object, source: str) -> GeoOrigin:
-    if not isinstance(value, dict):
-        raise InputError(source, "origin", f"must be an object, got {_json_type(value)}")
-    unknown = sorted(set(value) - set(_ORIGIN_KEYS))
-    if unknown:
-        raise InputError(source, f"origin.{_key(unknown[0])}", "unknown key")
+    _check_object(value, source, "origin", _ORIGIN_KEYS)
     numbers = {}
     for key in _ORIGIN_KEYS:
         if key not in value:
@@ -364,11 +366,7 @@ def _parse_origin(value: object, source: str) -> GeoOrigin:
 
 def _parse_frame(value: object, source: str) -> MeshFrame:
     """``{"crs": "EPSG:32632", "offset_m": [x, y, z]}``: a projected mesh frame."""
-    if not isinstance(value, dict):
-        raise InputError(source, "frame", f"must be an object, got {_json_type(value)}")
-    unknown = sorted(set(value) - set(_FRAME_KEYS))
-    if unknown:
-        raise InputError(source, f"frame.{_key(unknown[0])}", "unknown key")
+    _check_object(value, source, "frame", _FRAME_KEYS)
     if not isinstance(value.get("crs"), str):
         raise InputError(source, "frame.crs", "must be a CRS as text, e.g. \"EPSG:32632\"")
     offset = value.get("offset_m", [0.0, 0.0, 0.0])
