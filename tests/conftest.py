@@ -144,6 +144,16 @@ def inputs(tmp_path):
     return write_toy_inputs(tmp_path, intrinsics=K)
 
 
+def one_line_error(result, *needles):
+    """The CLI run failed as bad input should: exit 2, one line naming each of ``needles``,
+    no traceback."""
+    assert result.exit_code == 2, result.output
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in result.output, result.output
+    for needle in needles:
+        assert needle in lines[0], (needle, lines[0])
+
+
 def run(*args):
     """``nbvplan ARGS`` in this process (typer's CliRunner); the result has exit_code and
     output."""

@@ -7,7 +7,7 @@ import zipfile
 
 import geodesy
 import pytest
-from conftest import toy_forest
+from conftest import one_line_error, toy_forest
 from defusedxml import ElementTree
 from typer.testing import CliRunner
 
@@ -49,14 +49,6 @@ def plan_file(path, origin=ORIGIN, planned=PLANNED, initial=INITIAL):
 
 def run(*args):
     return CliRunner().invoke(app, ["export", *(str(a) for a in args)])
-
-
-def one_line_error(result, *needles):
-    assert result.exit_code == 2, result.output
-    lines = result.output.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in result.output, result.output
-    for needle in needles:
-        assert needle in lines[0]
 
 
 @pytest.fixture

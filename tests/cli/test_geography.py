@@ -12,6 +12,7 @@ import rasterio
 from conftest import (
     FAST,
     camera_above_roof,
+    one_line_error,
     roof_over_ground,
     run,
     write_toy_inputs,
@@ -79,14 +80,6 @@ def assert_exact(views):
         assert abs((params[3] - heading + 180.0) % 360.0 - 180.0) < 1e-6
     assert worst < 0.05  # the 5 cm; in fact about a micrometre
     return worst
-
-
-def one_line_error(result, *needles):
-    assert result.exit_code == 2, result.output
-    lines = result.output.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in result.output, result.output
-    for needle in needles:
-        assert needle in lines[0], lines[0]
 
 
 def test_a_plan_in_a_utm_frame_exports_waypoints_within_5_cm(tmp_path):

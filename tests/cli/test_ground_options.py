@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import rasterio
 from affine import Affine
-from conftest import FAST, run
+from conftest import FAST, one_line_error, run
 
 from nbvplan.ground import GroundModel
 from nbvplan.io.cameras import CameraFile, CameraRecord, read_camera_file, write_camera_file
@@ -32,14 +32,6 @@ def reconstructed(tmp_path_factory):
                                        cameras=tuple(CameraRecord(c, "initial")
                                                      for c in initial)))
     return mesh, cams, forest
-
-
-def one_line_error(result, *needles):
-    assert result.exit_code == 2, result.output
-    lines = result.output.strip().splitlines()
-    assert len(lines) == 1, result.output
-    for needle in needles:
-        assert needle in lines[0], lines[0]
 
 
 def test_plan_on_the_reconstruction_with_the_ground_model(reconstructed, tmp_path):

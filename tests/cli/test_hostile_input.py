@@ -7,7 +7,7 @@ import struct
 
 import numpy as np
 import pytest
-from conftest import FAST, run
+from conftest import FAST, one_line_error, run
 
 HEADER = ("ply\nformat ascii 1.0\nelement vertex 3\nproperty double x\nproperty double y\n"
           "property double z\nelement face {faces}\nproperty list uchar int vertex_indices\n"
@@ -62,15 +62,6 @@ HOSTILE_CAMERAS = {
 }
 
 
-def assert_one_line_error(result, *needles):
-    assert result.exit_code == 2, result.output
-    lines = result.output.strip().splitlines()
-    assert len(lines) == 1, result.output
-    assert "Traceback" not in result.output
-    for needle in needles:
-        assert needle in lines[0], (needle, lines[0])
-
-
 @pytest.mark.parametrize("case", sorted(HOSTILE_MESHES))
 def test_hostile_meshes(inputs, tmp_path, case):  # noqa: F811
     _, cams = inputs
@@ -78,9 +69,9 @@ def test_hostile_meshes(inputs, tmp_path, case):  # noqa: F811
     mesh = tmp_path / name
     mesh.write_bytes(content)
     out = tmp_path / "out"
-    assert_one_line_error(run("plan", mesh, "--cameras", cams, "--out", out, *FAST), name, field)
+    one_line_error(run("plan", mesh, "--cameras", cams, "--out", out, *FAST), name, field)
     assert not out.exists()
-    assert_one_line_error(run("coverage", mesh, "--cameras", cams, "--out", tmp_path / "c.ply"),
+    one_line_error(run("coverage", mesh, "--cameras", cams, "--out", tmp_path / "c.ply"),
                           name, field)
     assert not (tmp_path / "c.ply").exists()
 
@@ -92,13 +83,13 @@ def test_hostile_camera_files(inputs, tmp_path, case):  # noqa: F811
     bad = tmp_path / "bad.json"
     bad.write_bytes(make(good_camera_document(cams)))
     out = tmp_path / "out"
-    assert_one_line_error(run("plan", mesh, "--cameras", bad, "--out", out, *FAST), "bad.json",
+    one_line_error(run("plan", mesh, "--cameras", bad, "--out", out, *FAST), "bad.json",
                           field)
     assert not out.exists()
-    assert_one_line_error(run("select", mesh, "--cameras", cams, "--candidates", bad, "--out",
+    one_line_error(run("select", mesh, "--cameras", cams, "--candidates", bad, "--out",
                               out), "bad.json", field)
     assert not out.exists()
-    assert_one_line_error(run("export", bad, "--format", "qgc", "--out", tmp_path / "m.plan"),
+    one_line_error(run("export", bad, "--format", "qgc", "--out", tmp_path / "m.plan"),
                           "bad.json", field)
     assert not (tmp_path / "m.plan").exists()
 
@@ -106,7 +97,7 @@ def test_hostile_camera_files(inputs, tmp_path, case):  # noqa: F811
 def test_unwritable_output_folder(inputs, tmp_path):  # noqa: F811
     mesh, cams = inputs
     # /proc refuses new folders even to root, who may write into any chmod-ed folder.
-    assert_one_line_error(run("plan", mesh, "--cameras", cams, "--out", "/proc/nbvplan-out",
+    one_line_error(run("plan", mesh, "--cameras", cams, "--out", "/proc/nbvplan-out",
                               *FAST), "/proc/nbvplan-out", "--out")
     locked = tmp_path / "locked"
     locked.mkdir()
@@ -114,7 +105,7 @@ def test_unwritable_output_folder(inputs, tmp_path):  # noqa: F811
     try:
         if os.access(locked, os.W_OK):
             return  # root: the /proc case above stands for it
-        assert_one_line_error(run("plan", mesh, "--cameras", cams, "--out", locked, *FAST),
+        one_line_error(run("plan", mesh, "--cameras", cams, "--out", locked, *FAST),
                               "locked", "--out")
         assert list(locked.iterdir()) == []
     finally:

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 import rasterio
-from conftest import FAST, K, run
+from conftest import FAST, K, one_line_error, run
 from rasterio.transform import Affine
 
 from nbvplan.camera import Camera
@@ -33,14 +33,6 @@ def write_prior(path, value_at=lambda x, y: 1.0, shift_m=(0.0, 0.0), crs="EPSG:3
                        transform=Affine(1.0, 0, easting - 2, 0, -1.0, northing + 2)) as out:
         out.write(values, 1)
     return path
-
-
-def one_line_error(result, *needles):
-    assert result.exit_code == 2, result.output
-    lines = result.output.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in result.output, result.output
-    for needle in needles:
-        assert needle in lines[0], lines[0]
 
 
 def planned_priors(path):

@@ -8,7 +8,7 @@ from io import BytesIO
 
 import numpy as np
 import pytest
-from conftest import toy_forest, write_toy_inputs
+from conftest import one_line_error, toy_forest, write_toy_inputs
 from PIL import Image
 from typer.testing import CliRunner
 
@@ -32,14 +32,6 @@ def page_data(path) -> dict:
     """The JSON the viewer reads, from a written report."""
     text = path.read_text(encoding="utf-8")
     return json.loads(text.split('id="nbvplan-data">', 1)[1].split("</script>", 1)[0])
-
-
-def one_line_error(result, *needles):
-    assert result.exit_code == 2, result.output
-    lines = result.output.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in result.output, result.output
-    for needle in needles:
-        assert needle in lines[0], lines[0]
 
 
 @pytest.fixture(scope="module")
