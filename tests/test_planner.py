@@ -8,13 +8,16 @@ from nbvplan.camera import Camera
 from nbvplan.errors import InputError
 from nbvplan.optimize import EvolutionConfig
 from nbvplan.planner import (
+    FINE_TABLE_GRID,
     PlannerConfig,
     _GreedyState,
     default_bounds,
     plan_views,
+    reaches_below_surface,
     roi_vertex_ids,
     select_views,
     stratified_sample,
+    table_grid_for,
 )
 from nbvplan.scene import Scene
 from nbvplan.visibility import VertexVisibility
@@ -229,3 +232,38 @@ def test_max_gsd_plans_and_counts_under_the_rule(toy_scene, intrinsics, nadir_gr
 def test_planner_refuses_a_bad_max_gsd(limit):
     with pytest.raises(InputError, match="max_gsd_m"):
         PlannerConfig(max_gsd_m=limit)
+
+
+@pytest.mark.parametrize(("band", "below"), [
+    ({}, False),                              # terrain-following: above the floor, always
+    ({"z_range_m": (3.0, 12.0)}, True),       # the crowns' tops are at 4 m
+    ({"z_range_m": (4.5, 12.0)}, False),
+    ({"agl_range_m": (3.5, 12.0)}, True),     # above the ground: 3.5 m, under the 4 m tops
+    ({"agl_range_m": (4.5, 12.0)}, False),
+], ids=["terrain", "z-among-crowns", "z-above", "agl-among-crowns", "agl-above"])
+def test_pose_boxes_below_the_surface_get_the_finer_table(toy_scene, band, below):
+    from nbvplan.visibility import DEFAULT_TABLE_GRID
+
+    bounds = default_bounds(toy_scene, **band)
+    assert reaches_below_surface(toy_scene, bounds) is below
+    assert table_grid_for(toy_scene, bounds) == (FINE_TABLE_GRID if below
+                                                 else DEFAULT_TABLE_GRID)
+
+
+def test_a_box_outside_the_mesh_never_reaches_below_it(toy_scene):
+    from nbvplan.optimize import SearchBounds
+
+    # Beside the mesh, at 1 m: nothing stands above such a camera.
+    assert not reaches_below_surface(toy_scene, SearchBounds((30, 40), (30, 40), (1.0, 5.0)))
+
+
+def test_the_plan_records_the_table_it_searched(toy_scene, intrinsics, nadir_grid):
+    def plan(z_range, **config):
+        return plan_views(toy_scene, nadir_grid, intrinsics, 1,
+                          default_bounds(toy_scene, z_range_m=z_range),
+                          np.random.default_rng(0), PlannerConfig(evolution=FAST, **config))
+
+    assert plan((3.0, 12.0)).table_grid == FINE_TABLE_GRID
+    assert plan(None).table_grid == 16
+    assert plan((3.0, 12.0), table_grid=8).table_grid == 8  # given: kept
+    assert plan(None, exact=True).table_grid is None

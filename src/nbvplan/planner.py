@@ -31,6 +31,16 @@ from nbvplan.prior import vertex_weights
 from nbvplan.scene import DEFAULT_SEGMENT_EPSILON, FaceLabel, Scene
 from nbvplan.visibility import DEFAULT_TABLE_GRID, VertexVisibility, single_threaded_blas
 
+FINE_TABLE_GRID = 32
+"""The depth table's bins per side when the pose box reaches below the mesh's surface
+(:func:`table_grid_for`). Among the crowns a camera is near the faces that hide a vertex from
+it, so the first-hit distance changes fast across one bin; 32 bins a side halve the estimate's
+error there, for about 1.4x the search's time. The default forest with a band z in [5, 20] m
+(its tops at 10.8 m): 0.986 of the exact search's J_v at 16, 0.990 at 32 (3 seeds, 2 draws of
+the search each, benchmarks/plan_speed.py)."""
+SURFACE_PROBE_CELL_M = 2.0
+""":func:`reaches_below_surface` tests the highest vertex of each cell of this side."""
+
 ROI_KINDS = ("all", "ground")
 
 GROUND_BAND_M = 0.5
@@ -89,9 +99,10 @@ class PlannerConfig:
     reference path). When False, the search scores candidates on a sample of
     ``search_vertices`` vertices from the scene's depth table (for cameras anywhere) and
     re-scores its finalists exactly."""
-    table_grid: int = DEFAULT_TABLE_GRID
+    table_grid: int | None = None
     """Direction bins per side of the depth table (G x G bins over the sphere per vertex,
-    cast on demand, kept on the scene)."""
+    cast on demand, kept on the scene); None: chosen for the pose box by
+    :func:`table_grid_for`."""
     finalists: int = 8
     """How many of the search's best distinct candidates are re-scored by rays to the sample
     (no bin error; cheap: the sample is small) ..."""
@@ -127,9 +138,10 @@ class PlannerConfig:
         check_number("segment_epsilon", self.segment_epsilon, 0.0, 0.1, low_open=True,
                      high_open=True)
         for name, low, high in (("finalists", 1, 10_000), ("exact_finalists", 1, 10_000),
-                                ("table_grid", 2, 256),
                                 ("search_vertices", 0, 1 << 40)):
             check_integer(name, getattr(self, name), low, high)
+        if self.table_grid is not None:
+            check_integer("table_grid", self.table_grid, 2, 256)
         if self.n_threads is not None:
             check_integer("n_threads", self.n_threads, 1)
         if self.robust is not None:
@@ -183,6 +195,8 @@ class Plan:
     the finalists re-scored exactly)."""
     n_search_vertices: int = 0
     """How many vertices the search scored candidates on (``n_roi_vertices`` when exact)."""
+    table_grid: int | None = None
+    """Bins per side of the depth table the search looked up (None: exact, no table)."""
 
     @property
     def cameras(self) -> list[Camera]:
@@ -237,6 +251,40 @@ def default_bounds(scene: Scene, area_m: tuple[float, float, float, float] | Non
     height = check_number("band_height_m", band_height_m, 0.0, 10_000.0)
     band = terrain_band(scene, area, "floor", ground, clearance_m, clearance_radius_m, max_agl)
     return SearchBounds(z_m=(0.0, height), altitude=band, **box)
+
+
+def reaches_below_surface(scene: Scene, bounds: SearchBounds) -> bool:
+    """Whether the pose box lets a camera stand lower than the mesh's surface at its (x, y):
+    the lowest camera the box allows there below the highest vertex of the mesh in that
+    ``SURFACE_PROBE_CELL_M`` cell (a band among or below the crowns, or a range above ground
+    lower than the trees). The default terrain-following band never does: its floor is the
+    highest surface within the clearance radius, plus the clearance."""
+    points = scene.vertices_m
+    x0, x1 = bounds.x_m
+    y0, y1 = bounds.y_m
+    inside = ((points[:, 0] >= x0) & (points[:, 0] <= x1) & (points[:, 1] >= y0)
+              & (points[:, 1] <= y1))
+    points = points[inside]
+    if len(points) == 0:
+        return False
+    cells = np.floor((points[:, :2] - (x0, y0)) / SURFACE_PROBE_CELL_M).astype(np.int64)
+    key = cells[:, 0] * (int(cells[:, 1].max()) + 1) + cells[:, 1]
+    # The highest vertex of each cell: sorted by cell, then by height, the last of each cell.
+    order = np.lexsort((points[:, 2], key))
+    last = np.flatnonzero(np.append(key[order][1:] != key[order][:-1], True))
+    tops = points[order[last]]
+    genes = np.zeros((len(tops), 5))
+    genes[:, :2] = tops[:, :2]
+    genes[:, 2] = bounds.z_m[0]
+    return bool(np.any(bounds.positions_m(genes)[:, 2] < tops[:, 2]))
+
+
+def table_grid_for(scene: Scene, bounds: SearchBounds) -> int:
+    """The depth table's bins per side for a search in ``bounds``: ``FINE_TABLE_GRID`` where
+    the box reaches below the mesh's surface (:func:`reaches_below_surface`), else
+    ``DEFAULT_TABLE_GRID`` (above the surface, over flat forests and hills alike, 16 reached
+    0.990 of the exact search's J_v)."""
+    return FINE_TABLE_GRID if reaches_below_surface(scene, bounds) else DEFAULT_TABLE_GRID
 
 
 def roi_vertex_ids(scene: Scene, roi: str = "all") -> np.ndarray:
@@ -332,12 +380,12 @@ class _GreedyState:
         self.views.append(view)
 
     def plan(self, bounds: SearchBounds | None, search: str = "exact",
-             n_search_vertices: int | None = None) -> Plan:
+             n_search_vertices: int | None = None, table_grid: int | None = None) -> Plan:
         return Plan(initial=self.initial, views=tuple(self.views), fitness=self.config.fitness,
                     n_roi_vertices=self.visibility.n_points, initial_seen=self.initial_seen,
                     bounds=bounds, search=search,
                     n_search_vertices=(self.visibility.n_points if n_search_vertices is None
-                                       else n_search_vertices))
+                                       else n_search_vertices), table_grid=table_grid)
 
 
 def cameras_of(genes: np.ndarray, intrinsics: Intrinsics,
@@ -426,9 +474,10 @@ class _SampledScorer:
     this holds for every pose box.
     """
 
-    def __init__(self, state: _GreedyState):
+    def __init__(self, state: _GreedyState, table_grid: int = DEFAULT_TABLE_GRID):
         config = state.config
         self.state = state
+        self.table_grid = table_grid
         full = state.visibility
         self.sample = stratified_sample(full, config.search_vertices)
         self.visibility = (full if len(self.sample) == full.n_points else
@@ -438,7 +487,7 @@ class _SampledScorer:
         self.scale = full.n_points / max(len(self.sample), 1)
         # Index into the coverage state of each sampled vertex, in the sample's cell order.
         self.state_index = self.sample[self.visibility.sorted_subset_index]
-        self.table = self.visibility.depth_table(config.table_grid)
+        self.table = self.visibility.depth_table(table_grid)
         self.table_rows = self.table.rows(self.visibility.sorted_vertex_ids)
         from nbvplan.kernels import warm_up
 
@@ -521,7 +570,10 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
     _check_views(n_views)
     config = config or PlannerConfig()
     state = _GreedyState(scene, initial, config, roi, prior)
-    scorer = None if config.exact else _SampledScorer(state)
+    scorer = None
+    if not config.exact:
+        scorer = _SampledScorer(state, table_grid_for(scene, bounds)
+                                if config.table_grid is None else config.table_grid)
 
     copies: PerturbedCopies | None = None  # this view's, with config.robust
 
@@ -594,7 +646,7 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
             on_view(view)
     if scorer is None:
         return state.plan(bounds)
-    return state.plan(bounds, scorer.search, len(scorer.sample))
+    return state.plan(bounds, scorer.search, len(scorer.sample), scorer.table_grid)
 
 
 def select_views(scene: Scene, initial: Sequence[Camera], candidates: Sequence[Camera],
@@ -638,5 +690,6 @@ def select_views(scene: Scene, initial: Sequence[Camera], candidates: Sequence[C
     return state.plan(None)
 
 
-__all__ = ["Plan", "PlannedView", "PlannerConfig", "ROI_KINDS", "default_bounds", "plan_views",
+__all__ = ["FINE_TABLE_GRID", "Plan", "PlannedView", "PlannerConfig", "ROI_KINDS",
+           "default_bounds", "plan_views", "reaches_below_surface", "table_grid_for",
            "roi_vertex_ids", "select_views", "stratified_sample"]

@@ -217,10 +217,9 @@ def test_select_leaves_out_candidates_that_are_placed_already(inputs, tmp_path):
 
 def test_table_grid_reaches_the_planner_and_the_fingerprint(inputs, tmp_path):
     from nbvplan.runs.plan import PlanOptions
-    from nbvplan.visibility import DEFAULT_TABLE_GRID
 
     assert "table_grid" not in PlanOptions().fingerprint_options()
-    assert PlanOptions().planner_config().table_grid == DEFAULT_TABLE_GRID
+    assert PlanOptions().planner_config().table_grid is None  # the planner chooses
     finer = PlanOptions(table_grid=32)
     assert finer.fingerprint_options()["table_grid"] == 32
     assert finer.planner_config().table_grid == 32
@@ -229,6 +228,7 @@ def test_table_grid_reaches_the_planner_and_the_fingerprint(inputs, tmp_path):
     first = run("plan", mesh, "--cameras", cams, "--views", 1, "--out", out, "--table-grid", 8,
                 *FAST)
     assert first.exit_code == 0, first.output
+    assert "search: table (8 bins a side)" in first.output
     # The same folder resumed with another grid is another plan: refused.
     again = run("plan", mesh, "--cameras", cams, "--views", 1, "--out", out, "--resume", *FAST)
     assert again.exit_code == 2, again.output

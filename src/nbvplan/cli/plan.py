@@ -157,10 +157,11 @@ def plan(
         "--search-vertices", help="Vertices the default search scores candidates on; 0 = "
         "every vertex (about 1.6x slower on the default forest, nearer --exact where large "
         "dense crowns make the sample noisy).")] = PLAN_DEFAULTS.search_vertices,
-    table_grid: Annotated[int, typer.Option(
-        "--table-grid", help="Direction bins per side of the default search's depth table; "
-        "32 halves its error among the crowns (a band below the canopy top: 0.990 of the exact "
-        "J_v against 0.984) for about 1.4x the time.")] = PLAN_DEFAULTS.table_grid,
+    table_grid: Annotated[int | None, typer.Option(
+        "--table-grid", help="Direction bins per side of the default search's depth table. "
+        "Default: 32 where the pose box reaches below the mesh's surface (among the crowns, "
+        "32 halves the estimate's error for about 1.4x the time), else 16.",
+        show_default=False)] = PLAN_DEFAULTS.table_grid,
     robust: RobustOption = None,
     robust_copies: RobustCopiesOption = PLAN_DEFAULTS.robust_copies,
     resume: ResumeOption = False,
@@ -197,7 +198,9 @@ def plan(
                        _ProgressListener(progress, generations))
     result = run.plan
     out_console.print(summary_table(result, f"{views} views, {fitness.value} fitness"))
-    out_console.print(f"search: {result.search}; ROI vertices: {result.n_roi_vertices}; "
+    grid = "" if result.table_grid is None else f" ({result.table_grid} bins a side)"
+    out_console.print(f"search: {result.search}{grid}")
+    out_console.print(f"ROI vertices: {result.n_roi_vertices}; "
                       f"seen by the initial cameras: "
                       f"{result.initial_seen}; after planning: "
                       f"{result.initial_seen + sum(v.n_newly_seen for v in result.views)}")

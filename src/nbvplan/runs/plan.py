@@ -47,7 +47,6 @@ from nbvplan.runs.coverage import (
 from nbvplan.runs.inputs import CameraSource, SceneModel, load_planning_inputs
 from nbvplan.runs.prior import PriorOptions
 from nbvplan.runs.resume import PLAN_NAME, PlanProgress, free_view_names, resume_views
-from nbvplan.visibility import DEFAULT_TABLE_GRID
 
 MAX_MARGIN_M = 1e4
 """Largest margin around the mesh footprint, metres."""
@@ -94,9 +93,10 @@ class PlanOptions:
     search_vertices: int = DEFAULT_SEARCH_VERTICES
     """Vertices the default search scores candidates on (0: every vertex of the region, from
     the depth table; slower, nearer the exact search on large dense crowns)."""
-    table_grid: int = DEFAULT_TABLE_GRID
-    """Direction bins per side of the default search's depth table (G x G over the sphere):
-    32 halves the estimate's error among the crowns, for about 1.4x the time."""
+    table_grid: int | None = None
+    """Direction bins per side of the default search's depth table (G x G over the sphere);
+    None: the planner's choice for the pose box (:func:`~nbvplan.planner.table_grid_for`:
+    32 where the box reaches below the mesh's surface, else 16)."""
     robust: tuple[float, float] | None = None
     """(sigma_m, sigma_deg): score each candidate by its mean fitness over ``robust_copies``
     perturbed copies of its pose (``PlannerConfig.robust``); None: as it is."""
@@ -128,7 +128,8 @@ class PlanOptions:
         check_choice("fitness", self.fitness, FITNESS_KINDS)
         check_choice("roi", self.roi, ROI_KINDS)
         check_integer("search_vertices", self.search_vertices, 0, 1 << 40)
-        check_integer("table_grid", self.table_grid, 2, 256)
+        if self.table_grid is not None:
+            check_integer("table_grid", self.table_grid, 2, 256)
         check_number("margin_m", self.margin_m, 0.0, MAX_MARGIN_M)
         check_number("clearance_m", self.clearance_m, 0.0, 1000.0)
         check_number("max_agl_m", self.max_agl_m, 0.0, 10_000.0, low_open=True)
@@ -172,9 +173,8 @@ class PlanOptions:
                 "generations": self.evolution.generations, "roi": self.roi,
                 "exact": self.exact, "search_vertices": self.search_vertices, "seed": self.seed,
                 "camera": self.camera, **max_gsd_fingerprint(self.max_gsd_cm),
-                # Only where changed: plans made before --table-grid existed still resume.
-                **({} if self.table_grid == DEFAULT_TABLE_GRID
-                   else {"table_grid": self.table_grid}),
+                # Only where given: plans made before --table-grid existed still resume.
+                **({} if self.table_grid is None else {"table_grid": self.table_grid}),
                 # Only where set: plans made before --robust existed still resume.
                 **({} if self.robust is None else {"robust": list(self.robust_record())}),
                 **self.model.fingerprint_options(),
