@@ -81,8 +81,9 @@ def test_a_geographic_raster_and_nodata_count_as_documented(tmp_path):
 
 @pytest.mark.parametrize("case, field", [
     ("no crs", "crs"), ("all zero", "values"), ("negative", "values"), ("nan", "values"),
-    ("elsewhere", "bounds"), ("not a raster", "file"), ("missing", "file")])
-def test_bad_rasters_are_refused_naming_the_file(tmp_path, case, field):
+    ("elsewhere", "bounds"), ("not a raster", "file"), ("missing", "file"),
+    ("too large", "size")])
+def test_bad_rasters_are_refused_naming_the_file(tmp_path, monkeypatch, case, field):
     points = np.array([[0.0, 0.0, 0.0], [20.0, 20.0, 0.0]])
     easting, northing = ENU.map_from_local(points)[0]
     transform = Affine(1.0, 0, easting - 50, 0, -1.0, northing + 50)
@@ -102,6 +103,9 @@ def test_bad_rasters_are_refused_naming_the_file(tmp_path, case, field):
         write_raster(path, values, Affine(1.0, 0, easting + 5000, 0, -1.0, northing))
     elif case == "not a raster":
         path.write_text("not a tiff")
+    elif case == "too large":  # the cap lowered: 100 x 100 pixels stand for 50 M
+        monkeypatch.setattr("nbvplan.io.prior.MAX_PRIOR_CELLS", 9_999)
+        write_raster(path, values, transform)
     with pytest.raises(InputError) as error:
         read_prior_raster(path, ENU, points)
     assert error.value.source == str(path) and error.value.field == field

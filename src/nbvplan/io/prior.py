@@ -26,6 +26,9 @@ from nbvplan.io.frames import MeshFrame
 from nbvplan.io.terrain import read_raster_band
 from nbvplan.prior import raster_cells
 
+MAX_PRIOR_CELLS = 50_000_000
+"""Most pixels a prior raster may have (400 MB as float64, as a ground grid): larger is a cell
+size far too small for a search area, refused before its pixels are read."""
 IPP_PREFIX = "ipp:"
 _NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 _IPP = re.compile(rf"^\s*({_NUMBER})\s*,\s*({_NUMBER})\s*$")
@@ -59,12 +62,13 @@ def read_prior_raster(path: str | os.PathLike, frame: MeshFrame,
     Raises
     ------
     InputError
-        Naming the file: ``file`` (missing, not a raster), ``crs`` (none, or PROJ has no exact
+        Naming the file: ``file`` (missing, not a raster), ``size`` (more than
+        ``MAX_PRIOR_CELLS`` pixels), ``crs`` (none, or PROJ has no exact
         way there from WGS84), ``values`` (negative, NaN outside nodata, infinite, all 0),
         ``bounds`` (no point of the mesh falls on the raster).
     """
     source = str(path)
-    band = read_raster_band(path)
+    band = read_raster_band(path, MAX_PRIOR_CELLS, "size")
     crs, transform, values = band.crs, band.transform, band.values
     if crs is None:
         raise InputError(source, "crs", "the raster has no CRS, so nothing says where it lies "
