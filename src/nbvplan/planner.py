@@ -36,8 +36,8 @@ FINE_TABLE_GRID = 32
 (:func:`table_grid_for`). Among the crowns a camera is near the faces that hide a vertex from
 it, so the first-hit distance changes fast across one bin; 32 bins a side halve the estimate's
 error there, for about 1.4x the search's time. The default forest with a band z in [5, 20] m
-(its tops at 10.8 m): 0.986 of the exact search's J_v at 16, 0.990 at 32 (3 seeds, 2 draws of
-the search each, benchmarks/plan_speed.py)."""
+(its tops at 10.8 m): 0.987 of the exact search's J_v at 16, 0.992 at 32 (3 seeds, 3 draws of
+both searches each, benchmarks/plan_speed.py; on the tall-trees case both about 0.99)."""
 SURFACE_PROBE_CELL_M = 2.0
 """:func:`reaches_below_surface` tests the highest vertex of each cell of this side."""
 
@@ -257,8 +257,10 @@ def reaches_below_surface(scene: Scene, bounds: SearchBounds) -> bool:
     """Whether the pose box lets a camera stand lower than the mesh's surface at its (x, y):
     the lowest camera the box allows there below the highest vertex of the mesh in that
     ``SURFACE_PROBE_CELL_M`` cell (a band among or below the crowns, or a range above ground
-    lower than the trees). The default terrain-following band never does: its floor is the
-    highest surface within the clearance radius, plus the clearance."""
+    lower than the trees). The default terrain-following band does not: its floor is the
+    highest surface within the clearance radius, plus the clearance (but for a vertex lying
+    exactly on the box's far edge, which the floor's grid leaves out: with no clearance it can
+    stand above the floor there, and counts)."""
     points = scene.vertices_m
     x0, x1 = bounds.x_m
     y0, y1 = bounds.y_m
@@ -282,8 +284,8 @@ def reaches_below_surface(scene: Scene, bounds: SearchBounds) -> bool:
 def table_grid_for(scene: Scene, bounds: SearchBounds) -> int:
     """The depth table's bins per side for a search in ``bounds``: ``FINE_TABLE_GRID`` where
     the box reaches below the mesh's surface (:func:`reaches_below_surface`), else
-    ``DEFAULT_TABLE_GRID`` (above the surface, over flat forests and hills alike, 16 reached
-    0.990 of the exact search's J_v)."""
+    ``DEFAULT_TABLE_GRID`` (above the surface, 16 reached 0.997 of the exact search's J_v on
+    the default forest and 0.996 on hills, 2 draws of both searches)."""
     return FINE_TABLE_GRID if reaches_below_surface(scene, bounds) else DEFAULT_TABLE_GRID
 
 

@@ -72,7 +72,7 @@ def test_bad_ground_inputs_exit_2_with_one_line(reconstructed, tmp_path):
     mesh, cams, _ = reconstructed
     out = tmp_path / "out"
     one_line_error(run("plan", mesh, "--cameras", cams, "--ground", tmp_path / "missing.tif",
-                       "--out", out), "missing.tif", "cannot read")
+                       "--out", out), "missing.tif", "--ground", "no such file")
     one_line_error(run("plan", mesh, "--cameras", cams, "--canopy", "slab", "--out", out),
                    "--canopy", "ground")
     broken = tmp_path / "broken.tif"

@@ -218,17 +218,28 @@ def test_select_leaves_out_candidates_that_are_placed_already(inputs, tmp_path):
 def test_table_grid_reaches_the_planner_and_the_fingerprint(inputs, tmp_path):
     from nbvplan.runs.plan import PlanOptions
 
-    assert "table_grid" not in PlanOptions().fingerprint_options()
-    assert PlanOptions().planner_config().table_grid is None  # the planner chooses
-    finer = PlanOptions(table_grid=32)
-    assert finer.fingerprint_options()["table_grid"] == 32
-    assert finer.planner_config().table_grid == 32
+    options = PlanOptions()
+    assert options.planner_config().table_grid is None  # the planner chooses
+    # The fingerprint holds the grid the search uses, and only where it is not 16 (as before
+    # the grid could change), so that a 16-bin checkpoint is never continued with 32.
+    assert "table_grid" not in options.fingerprint_options(16)
+    assert "table_grid" not in options.fingerprint_options(None)  # --exact: no table
+    assert options.fingerprint_options(32)["table_grid"] == 32
+    assert PlanOptions(table_grid=32).planner_config().table_grid == 32
     mesh, cams = inputs
     out = tmp_path / "out"
     first = run("plan", mesh, "--cameras", cams, "--views", 1, "--out", out, "--table-grid", 8,
                 *FAST)
     assert first.exit_code == 0, first.output
     assert "search: table (8 bins a side)" in first.output
-    # The same folder resumed with another grid is another plan: refused.
+    # The same folder resumed with another grid (16, chosen above the trees) is refused.
     again = run("plan", mesh, "--cameras", cams, "--views", 1, "--out", out, "--resume", *FAST)
     assert again.exit_code == 2, again.output
+    # Below the toy's 4 m tree tops the planner chooses 32; giving 32 is the same plan.
+    low = ["plan", mesh, "--cameras", cams, "--views", 1, "--out", tmp_path / "low",
+           "--z-range", "3,12", *FAST]
+    chosen = run(*low)
+    assert chosen.exit_code == 0, chosen.output
+    assert "search: table (32 bins a side)" in chosen.output
+    assert run(*low, "--table-grid", 32, "--resume").exit_code == 0
+    assert run(*low, "--table-grid", 16, "--resume").exit_code == 2

@@ -9,6 +9,7 @@ on after the last view an interrupted run with the same inputs and options saved
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,6 +37,7 @@ from nbvplan.planner import (
     PlannerConfig,
     default_bounds,
     plan_views,
+    table_grid_for,
 )
 from nbvplan.runs.coverage import (
     GroundOptions,
@@ -47,6 +49,8 @@ from nbvplan.runs.coverage import (
 from nbvplan.runs.inputs import CameraSource, SceneModel, load_planning_inputs
 from nbvplan.runs.prior import PriorOptions
 from nbvplan.runs.resume import PLAN_NAME, PlanProgress, free_view_names, resume_views
+from nbvplan.scene import Scene
+from nbvplan.visibility import DEFAULT_TABLE_GRID
 
 MAX_MARGIN_M = 1e4
 """Largest margin around the mesh footprint, metres."""
@@ -162,8 +166,18 @@ class PlanOptions:
         """(sigma_m, sigma_deg, copies) of a robust plan, as plan.json records them."""
         return None if self.robust is None else (*self.robust, self.robust_copies)
 
-    def fingerprint_options(self) -> dict:
-        """The options that change the plan, as JSON types (threads do not)."""
+    def search_table_grid(self, scene: Scene, bounds: SearchBounds) -> int | None:
+        """The depth table's bins per side the search will use in ``bounds``: the one given,
+        else the planner's choice for the box; None with ``exact`` (no table)."""
+        if self.exact:
+            return None
+        return table_grid_for(scene, bounds) if self.table_grid is None else self.table_grid
+
+    def fingerprint_options(self, table_grid: int | None = None) -> dict:
+        """The options that change the plan, as JSON types (threads do not). ``table_grid``:
+        the grid the search uses (:meth:`search_table_grid`), recorded only where it is not
+        16, so that the checkpoints of runs from before the grid could change still resume,
+        and one made with 16 bins below the canopy is not continued with 32."""
         return {"views": self.views, "fitness": self.fitness, "area": self.area_m,
                 "margin": self.margin_m, "z_range": self.z_range_m,
                 "agl_range": self.agl_range_m, "clearance": self.clearance_m,
@@ -173,8 +187,8 @@ class PlanOptions:
                 "generations": self.evolution.generations, "roi": self.roi,
                 "exact": self.exact, "search_vertices": self.search_vertices, "seed": self.seed,
                 "camera": self.camera, **max_gsd_fingerprint(self.max_gsd_cm),
-                # Only where given: plans made before --table-grid existed still resume.
-                **({} if self.table_grid is None else {"table_grid": self.table_grid}),
+                **({} if table_grid in (None, DEFAULT_TABLE_GRID)
+                   else {"table_grid": table_grid}),
                 # Only where set: plans made before --robust existed still resume.
                 **({} if self.robust is None else {"robust": list(self.robust_record())}),
                 **self.model.fingerprint_options(),
@@ -235,20 +249,22 @@ def run_plan(mesh: Path, cameras: CameraSource, options: PlanOptions, out: Path,
              resume: bool = False, listener: PlanListener | None = None) -> PlanRun:
     """Plan ``options.views`` views on ``mesh`` after ``cameras``, into the folder ``out``."""
     listener = listener or PlanListener()
-    fingerprint = input_fingerprint("plan", input_files(mesh, cameras, options.model,
-                                                        options.prior), {
-        **options.fingerprint_options(), **source_fingerprint_options(cameras)})
     inputs = load_planning_inputs(mesh, cameras, options.model)
     segments = prepare_plan_segments(options.segments, inputs.scene, inputs.frame, mesh,
                                      options.ground_cells)
     prior = options.prior.densities(inputs.scene, inputs.frame, options.roi)
     prior_record = options.prior.record(options.ground_cells.p_view)
-    out_dir = ensure_writable_dir(out)
     placed, camera_file = inputs.placed, inputs.camera_file
     bounds = default_bounds(inputs.scene, options.area_m, options.z_range_m,
                             options.pitch_range_deg, margin_m=options.margin_m,
                             agl_range_m=options.agl_range_m, ground=inputs.ground,
                             clearance_m=options.clearance_m, max_agl_m=options.max_agl_m)
+    # After the pose box: the fingerprint holds the grid the search will use in it.
+    table_grid = options.search_table_grid(inputs.scene, bounds)
+    fingerprint = input_fingerprint("plan", input_files(mesh, cameras, options.model,
+                                                        options.prior), {
+        **options.fingerprint_options(table_grid), **source_fingerprint_options(cameras)})
+    out_dir = ensure_writable_dir(out)
     first_step = 1 + max((r.step or 0 for r in placed if r.role == "planned"), default=0)
     names = free_view_names({r.camera.name for r in camera_file.cameras}, first_step,
                             options.views)
@@ -265,7 +281,9 @@ def run_plan(mesh: Path, cameras: CameraSource, options: PlanOptions, out: Path,
     planned_intrinsics = (camera_file.intrinsics if options.camera is None
                           else camera_preset(options.camera).intrinsics())
     plan = plan_views(inputs.scene, [r.camera for r in placed], planned_intrinsics,
-                      options.views, bounds, rng, options.planner_config(), roi=options.roi,
+                      options.views, bounds, rng,
+                      dataclasses.replace(options.planner_config(), table_grid=table_grid),
+                      roi=options.roi,
                       on_view=on_view, on_generation=listener.generation,
                       first_step=first_step, view_names=names, done=done, prior=prior)
     written = write_plan_outputs(out_dir, plan, camera_file, placed, prior_record,
