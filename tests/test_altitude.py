@@ -147,3 +147,16 @@ def test_default_views_pass_the_flight_checks_of_export(toy_scene, nadir_grid, i
                        home_w=(10.0, 0.5, 0.0), scene=toy_scene)
     assert not route.unresolved and not route.dropped, route.findings
     assert np.all(route.lifts_m == 0.0)  # every view is clear as planned
+
+
+def test_a_vertex_on_the_far_edge_of_the_area_raises_the_floor():
+    # A needle 8 m tall, too thin for the downward rays, its tip exactly on the area's east
+    # edge (x = 10): the floor's grid must still hold it (with no clearance, nothing else would
+    # keep a camera above it).
+    ground_vertices, ground_faces = grid_plane(0, 0, 12, 10, 1.0)
+    needle = (np.array([[10.0, 5.0, 0.0], [10.0, 5.01, 0.0], [10.0, 5.005, 8.0]]),
+              np.array([[0, 1, 2]]))
+    scene = Scene.from_arrays(*combine((ground_vertices, ground_faces, FaceLabel.GROUND),
+                                       (*needle, FaceLabel.FOLIAGE)))
+    band = terrain_band(scene, (0.0, 0.0, 10.0, 10.0), clearance_m=0.0, radius_m=0.0)
+    assert band.floor.at(np.array([[9.9, 5.0]]))[0] >= 8.0

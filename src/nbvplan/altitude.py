@@ -185,8 +185,10 @@ def top_surface(scene: Scene, area_m: tuple[float, float, float, float],
     heights = np.where(face >= 0, top - distance, -np.inf)
     vertices = scene.vertices_m
     x0, y0, x1, y1 = area_m
-    inside = ((vertices[:, 0] >= x0) & (vertices[:, 0] < x1) & (vertices[:, 1] >= y0)
-              & (vertices[:, 1] < y1))
+    # The far edges included: a vertex on them falls in the last cell (cell_of clamps), and
+    # a camera over that cell must clear it.
+    inside = ((vertices[:, 0] >= x0) & (vertices[:, 0] <= x1) & (vertices[:, 1] >= y0)
+              & (vertices[:, 1] <= y1))
     rows, cols = grid.cell_of(vertices[inside, :2])
     np.maximum.at(heights, rows * nx + cols, vertices[inside, 2])
     empty = ~np.isfinite(heights)

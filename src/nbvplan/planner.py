@@ -258,9 +258,7 @@ def reaches_below_surface(scene: Scene, bounds: SearchBounds) -> bool:
     the lowest camera the box allows there below the highest vertex of the mesh in that
     ``SURFACE_PROBE_CELL_M`` cell (a band among or below the crowns, or a range above ground
     lower than the trees). The default terrain-following band does not: its floor is the
-    highest surface within the clearance radius, plus the clearance (but for a vertex lying
-    exactly on the box's far edge, which the floor's grid leaves out: with no clearance it can
-    stand above the floor there, and counts)."""
+    highest surface within the clearance radius, plus the clearance."""
     points = scene.vertices_m
     x0, x1 = bounds.x_m
     y0, y1 = bounds.y_m
