@@ -282,8 +282,8 @@ def reaches_below_surface(scene: Scene, bounds: SearchBounds) -> bool:
 def table_grid_for(scene: Scene, bounds: SearchBounds) -> int:
     """The depth table's bins per side for a search in ``bounds``: ``FINE_TABLE_GRID`` where
     the box reaches below the mesh's surface (:func:`reaches_below_surface`), else
-    ``DEFAULT_TABLE_GRID`` (above the surface, 16 reached 0.997 of the exact search's J_v on
-    the default forest and 0.996 on hills, 2 draws of both searches)."""
+    ``DEFAULT_TABLE_GRID`` (above the surface, 16 reached 0.991 of the exact search's J_v on
+    the default forest and 0.995 on hills, 3 seeds, 3 draws of both searches each)."""
     return FINE_TABLE_GRID if reaches_below_surface(scene, bounds) else DEFAULT_TABLE_GRID
 
 
