@@ -148,6 +148,13 @@ class PlannerConfig:
             object.__setattr__(self, "robust", check_pose_noise("robust", self.robust))
         check_integer("robust_copies", self.robust_copies, 1, 1000)
 
+    def search_table_grid(self, scene: Scene, bounds: SearchBounds) -> int | None:
+        """The depth table's bins per side a search in ``bounds`` uses: ``table_grid`` where
+        given, else :func:`table_grid_for` the box; None when ``exact`` (no table)."""
+        if self.exact:
+            return None
+        return table_grid_for(scene, bounds) if self.table_grid is None else self.table_grid
+
 
 @dataclass(frozen=True)
 class PlannedView:
@@ -570,10 +577,8 @@ def plan_views(scene: Scene, initial: Sequence[Camera], intrinsics: Intrinsics, 
     _check_views(n_views)
     config = config or PlannerConfig()
     state = _GreedyState(scene, initial, config, roi, prior)
-    scorer = None
-    if not config.exact:
-        scorer = _SampledScorer(state, table_grid_for(scene, bounds)
-                                if config.table_grid is None else config.table_grid)
+    scorer = (None if config.exact
+              else _SampledScorer(state, config.search_table_grid(scene, bounds)))
 
     copies: PerturbedCopies | None = None  # this view's, with config.robust
 

@@ -37,7 +37,6 @@ from nbvplan.planner import (
     PlannerConfig,
     default_bounds,
     plan_views,
-    table_grid_for,
 )
 from nbvplan.runs.coverage import (
     GroundOptions,
@@ -49,7 +48,6 @@ from nbvplan.runs.coverage import (
 from nbvplan.runs.inputs import CameraSource, SceneModel, load_planning_inputs
 from nbvplan.runs.prior import PriorOptions
 from nbvplan.runs.resume import PLAN_NAME, PlanProgress, free_view_names, resume_views
-from nbvplan.scene import Scene
 from nbvplan.visibility import DEFAULT_TABLE_GRID
 
 MAX_MARGIN_M = 1e4
@@ -166,18 +164,11 @@ class PlanOptions:
         """(sigma_m, sigma_deg, copies) of a robust plan, as plan.json records them."""
         return None if self.robust is None else (*self.robust, self.robust_copies)
 
-    def search_table_grid(self, scene: Scene, bounds: SearchBounds) -> int | None:
-        """The depth table's bins per side the search will use in ``bounds``: the one given,
-        else the planner's choice for the box; None with ``exact`` (no table)."""
-        if self.exact:
-            return None
-        return table_grid_for(scene, bounds) if self.table_grid is None else self.table_grid
-
     def fingerprint_options(self, table_grid: int | None = None) -> dict:
         """The options that change the plan, as JSON types (threads do not). ``table_grid``:
-        the grid the search uses (:meth:`search_table_grid`), recorded only where it is not
-        16, so that the checkpoints of runs from before the grid could change still resume,
-        and one made with 16 bins below the canopy is not continued with 32."""
+        the grid the search uses (:meth:`PlannerConfig.search_table_grid`), recorded only
+        where it is not 16, so that the checkpoints of runs from before the grid could change
+        still resume, and one made with 16 bins below the canopy is not continued with 32."""
         return {"views": self.views, "fitness": self.fitness, "area": self.area_m,
                 "margin": self.margin_m, "z_range": self.z_range_m,
                 "agl_range": self.agl_range_m, "clearance": self.clearance_m,
@@ -260,7 +251,8 @@ def run_plan(mesh: Path, cameras: CameraSource, options: PlanOptions, out: Path,
                             agl_range_m=options.agl_range_m, ground=inputs.ground,
                             clearance_m=options.clearance_m, max_agl_m=options.max_agl_m)
     # After the pose box: the fingerprint holds the grid the search will use in it.
-    table_grid = options.search_table_grid(inputs.scene, bounds)
+    config = options.planner_config()
+    table_grid = config.search_table_grid(inputs.scene, bounds)
     fingerprint = input_fingerprint("plan", input_files(mesh, cameras, options.model,
                                                         options.prior), {
         **options.fingerprint_options(table_grid), **source_fingerprint_options(cameras)})
@@ -282,7 +274,7 @@ def run_plan(mesh: Path, cameras: CameraSource, options: PlanOptions, out: Path,
                           else camera_preset(options.camera).intrinsics())
     plan = plan_views(inputs.scene, [r.camera for r in placed], planned_intrinsics,
                       options.views, bounds, rng,
-                      dataclasses.replace(options.planner_config(), table_grid=table_grid),
+                      dataclasses.replace(config, table_grid=table_grid),
                       roi=options.roi,
                       on_view=on_view, on_generation=listener.generation,
                       first_step=first_step, view_names=names, done=done, prior=prior)
