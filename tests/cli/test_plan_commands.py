@@ -125,6 +125,11 @@ def test_bad_camera_files_exit_2_with_one_line(inputs, tmp_path, case):
     (["--search-vertices", "-1"], "--search-vertices"),
     (["--table-grid", "1"], "--table-grid"),
     (["--clearance", "-2"], "--clearance"),
+    (["--robust", "-1,1"], "--robust"),
+    (["--robust", "nan,1"], "--robust"),
+    (["--robust", "2"], "--robust"),
+    (["--robust", "1,2,3"], "--robust"),
+    (["--robust", "2,1.5", "--robust-copies", "0"], "--robust-copies"),
 ])
 def test_bad_options_exit_2(inputs, tmp_path, args, needle):
     mesh, cams = inputs

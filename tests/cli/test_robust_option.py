@@ -2,7 +2,6 @@
 
 import json
 
-import pytest
 from conftest import FAST, run
 
 from nbvplan.io.cameras import read_camera_file
@@ -28,21 +27,6 @@ def test_plan_robust_end_to_end_reproducible_and_recorded(inputs, tmp_path):
     again = run("plan", mesh, "--cameras", cams, "--views", 2, "--out", tmp_path / "a",
                 "--seed", 3, "--resume", *FAST)
     assert again.exit_code == 2 and "other inputs or options" in again.output, again.output
-
-
-@pytest.mark.parametrize(("args", "needle"), [
-    (["--robust", "-1,1"], "--robust"),
-    (["--robust", "nan,1"], "--robust"),
-    (["--robust", "2"], "--robust"),
-    (["--robust", "1,2,3"], "--robust"),
-    (["--robust", "2,1.5", "--robust-copies", "0"], "--robust-copies"),
-])
-def test_bad_robust_options_exit_2(inputs, tmp_path, args, needle):
-    mesh, cams = inputs
-    result = run("plan", mesh, "--cameras", cams, "--out", tmp_path / "out", *args)
-    assert result.exit_code == 2, result.output
-    assert needle in result.output and len(result.output.strip().splitlines()) == 1
-    assert not (tmp_path / "out" / "plan.json").exists()
 
 
 def test_simulate_compares_robust_and_plain_plans(tmp_path):
