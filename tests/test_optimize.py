@@ -85,3 +85,20 @@ def test_bad_bounds():
         SearchBounds(x_m=(0, 1), y_m=(0, 1), z_m=(5, 1))
     with pytest.raises(InputError, match="pitch_deg"):
         SearchBounds(x_m=(0, 1), y_m=(0, 1), z_m=(1, 5), pitch_deg=(-100, 0))
+
+
+def test_evolve_ignores_draws_from_the_global_random_by_others():
+    # Another thread of the process may draw from the stdlib's global generator while a search
+    # runs: a Dask worker's event loop does (dask.sizeof samples each heartbeat's dicts with
+    # random.sample), and a study run on that worker then planned other views than the same
+    # run elsewhere. Here the objective stands in for that thread, drawing between the search's
+    # own draws; the search must not notice.
+    import random
+
+    def disturbed(genes):
+        random.random()
+        return smooth_peak(genes)
+
+    config = EvolutionConfig(population=8, generations=5)
+    quiet = evolve(smooth_peak, BOUNDS, config, np.random.default_rng(7))
+    assert evolve(disturbed, BOUNDS, config, np.random.default_rng(7)) == quiet

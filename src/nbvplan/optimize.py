@@ -1,8 +1,12 @@
 """Search for the next best view: the evolutionary algorithm (DEAP); brute force over a finite
 candidate set needs no search and lives in :func:`nbvplan.planner.select_views`.
 
-This is the only module that imports DEAP. Its global state (``creator`` classes and the stdlib
-``random`` generator its operators draw from) stays here; callers get our own types.
+This is the only module that imports DEAP. Its global state (``creator`` classes) stays here;
+callers get our own types. Its operators are re-implemented here (:func:`_vary`), because
+DEAP's draw from the stdlib's one global ``random`` generator, which any thread of the process
+may draw from during a search: a Dask worker's event loop does (``dask.sizeof`` samples each
+heartbeat with ``random.sample``), and a study's run there found other views than the same run
+in another process. Each search draws from its own generator, seeded from its ``rng``.
 
 An individual is a gene vector (x_m, y_m, altitude_m, pitch_deg, yaw_deg). x, y, the altitude
 and pitch are clipped to their bounds after crossover and mutation; yaw wraps to [0, 360). The
@@ -15,7 +19,6 @@ from __future__ import annotations
 
 import math
 import random
-import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -31,10 +34,6 @@ if TYPE_CHECKING:
 
 MAX_RANGE = 1e7
 """Widest accepted range of one gene (metres or degrees): beyond it is a unit mistake."""
-
-_DEAP_RANDOM_LOCK = threading.Lock()
-"""DEAP's operators draw from the one global stdlib ``random``: two searches on threads of one
-process would interleave their draws, so searches take turns."""
 
 BatchObjective = Callable[[np.ndarray], np.ndarray]
 """Scores a batch of gene vectors: (P, 5) float64 -> (P,) float64 fitness (higher is better)."""
@@ -218,6 +217,36 @@ def _clone(individual):
     return copy
 
 
+def _vary(population: list, config: EvolutionConfig, sigma: list[float],
+          draw: random.Random) -> list:
+    """The next generation's offspring: DEAP's ``selTournament``, then ``varAnd`` with
+    ``cxTwoPoint`` and ``mutGaussian`` (mean 0, ``sigma`` per gene), the same draws in the same
+    order, from ``draw`` instead of the global ``random`` (see the module docstring).
+    Offspring that crossover or mutation changed have no valid fitness."""
+    chosen = [max([draw.choice(population) for _ in range(config.tournament_size)],
+                  key=lambda ind: ind.fitness)
+              for _ in range(len(population))]
+    offspring = [_clone(ind) for ind in chosen]
+    for i in range(1, len(offspring), 2):
+        if draw.random() < config.crossover_prob:
+            first, second = offspring[i - 1], offspring[i]
+            size = min(len(first), len(second))
+            start, stop = draw.randint(1, size), draw.randint(1, size - 1)
+            if stop >= start:
+                stop += 1
+            else:
+                start, stop = stop, start
+            first[start:stop], second[start:stop] = second[start:stop], first[start:stop]
+            del first.fitness.values, second.fitness.values
+    for ind in offspring:
+        if draw.random() < config.mutation_prob:
+            for gene, spread in enumerate(sigma):
+                if draw.random() < config.mutation_gene_prob:
+                    ind[gene] += draw.gauss(0.0, spread)
+            del ind.fitness.values
+    return offspring
+
+
 def evolve(objective: BatchObjective, bounds: SearchBounds, config: EvolutionConfig,
            rng: np.random.Generator,
            on_generation: Callable[[GenerationStats], None] | None = None,
@@ -226,26 +255,16 @@ def evolve(objective: BatchObjective, bounds: SearchBounds, config: EvolutionCon
 
     Each generation's new individuals are scored in one ``objective`` call (which may spread
     them over threads). Tournament selection, two-point crossover and Gaussian mutation are
-    DEAP's operators; DEAP draws from the stdlib ``random``, which is seeded from ``rng`` here so
-    that one seed gives one result. ``keep`` > 1 also returns that many of the best distinct
-    individuals, for a caller that re-scores them with a more exact objective.
+    DEAP's (:func:`_vary`), drawing from a generator of this search's own, seeded from ``rng``,
+    so that one seed gives one result whatever else the process does. ``keep`` > 1 also
+    returns that many of the best distinct individuals, for a caller that re-scores them with
+    a more exact objective.
     """
-    with _DEAP_RANDOM_LOCK:
-        return _evolve(objective, bounds, config, rng, on_generation, keep)
-
-
-def _evolve(objective, bounds, config, rng, on_generation, keep) -> SearchResult:
-    from deap import algorithms, base, tools
-
     (individual_type,) = _deap_types()
-    random.seed(int(rng.integers(2**63)))
-    sigma = (bounds.upper - bounds.lower) * config.mutation_sigma_fraction
-    toolbox = base.Toolbox()
-    toolbox.register("clone", _clone)
-    toolbox.register("mate", tools.cxTwoPoint)
-    toolbox.register("mutate", tools.mutGaussian, mu=0.0, sigma=list(sigma),
-                     indpb=config.mutation_gene_prob)
-    toolbox.register("select", tools.selTournament, tournsize=config.tournament_size)
+    # Seeded as DEAP's global generator was (the draws of a search nothing disturbed are
+    # unchanged), but private: see the module docstring.
+    draw = random.Random(int(rng.integers(2**63)))
+    sigma = ((bounds.upper - bounds.lower) * config.mutation_sigma_fraction).tolist()
 
     best_genes: np.ndarray | None = None
     best_fitness = -math.inf
@@ -283,8 +302,7 @@ def _evolve(objective, bounds, config, rng, on_generation, keep) -> SearchResult
     score(population)
     record(0, population)
     for generation in range(1, config.generations + 1):
-        offspring = algorithms.varAnd(toolbox.select(population, len(population)), toolbox,
-                                      config.crossover_prob, config.mutation_prob)
+        offspring = _vary(population, config, sigma, draw)
         score([ind for ind in offspring if not ind.fitness.valid])
         population = offspring
         record(generation, population)
