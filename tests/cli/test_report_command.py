@@ -53,7 +53,7 @@ def plan_folder(toy_inputs, tmp_path_factory):
 def study_folder(tmp_path_factory):
     out = tmp_path_factory.mktemp("study") / "study"
     result = run("simulate", "--runs", 1, "--views", 1, "--population", 4, "--generations", 0,
-                 "--fitness", "visibility,random", "--out", out)
+                 "--fitness", "visibility,random", "--model", "truth", "--out", out)
     assert result.exit_code == 0, result.output
     return out
 

@@ -33,7 +33,7 @@ def test_simulate_compares_robust_and_plain_plans(tmp_path):
     out = tmp_path / "study"
     result = run("simulate", "--runs", 1, "--views", 1, "--fitness", "visibility,random",
                  "--pose-noise", "2,1.5", "--robust", "2,1.5", "--robust-copies", 2,
-                 "--population", 4, "--generations", 0, "--out", out)
+                 "--population", 4, "--generations", 0, "--model", "truth", "--out", out)
     assert result.exit_code == 0, result.output
     summary = (out / "summary.md").read_text()
     assert "| visibility-robust |" in summary and "Plain against robust" in summary

@@ -142,7 +142,9 @@ def test_simulate_writes_results_summary_and_figures(tmp_path):
     assert "surround_m" not in data["config"]["forest"]
     assert "shrub_cover" not in data["config"]["forest"]
     assert [r["run"] for r in data["runs"]] == [0, 1]
-    assert set(data["runs"][0]["methods"]) == {"visibility", "random"}
+    # The default plans on the truth and on the reconstruction of the nadir photos.
+    assert set(data["runs"][0]["methods"]) == {"visibility", "visibility on reconstruction",
+                                               "random"}
     seen = data["runs"][0]["methods"]["visibility"]["targets_seen"]
     assert len(seen) == 3 and seen == sorted(seen)
     summary = (out / "summary.md").read_text()

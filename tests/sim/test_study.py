@@ -36,7 +36,7 @@ from nbvplan.sim.study import (
 # The island (no surround, no understory): these tests are about the study's machinery, and the
 # island keeps its forests small and flat.
 SMALL_FOREST = island(ForestConfig(area_size_m=(12.0, 12.0), n_targets=8, ground_spacing_m=1.0))
-TINY = StudyConfig(runs=2, views=2, forest=SMALL_FOREST,
+TINY = StudyConfig(runs=2, views=2, forest=SMALL_FOREST, models=("truth",),
                    evolution=EvolutionConfig(population=6, generations=1))
 
 
@@ -388,6 +388,8 @@ def test_the_summary_heads_at_4_px_and_keeps_the_paper_s_1_px(with_ceiling):
     from nbvplan.io.study_file import summary_markdown
 
     assert StudyConfig().detect_extent_px == (1, 4)
+    # A team plans on what it has: the study plans on the reconstruction as well by default.
+    assert StudyConfig().models == ("truth", "reconstruction")
     summary = summary_markdown(CEILING, [with_ceiling])
     first, paper = (summary.index("Targets seen with at least 4 pixels"),
                     summary.index("Targets seen by at least one camera (one pixel"))

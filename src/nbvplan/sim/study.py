@@ -132,9 +132,10 @@ class StudyConfig:
     """Views added per method and run."""
     methods: tuple[str, ...] = ALL_METHODS
     """Which of :data:`ALL_METHODS` to run."""
-    models: tuple[str, ...] = ("truth",)
+    models: tuple[str, ...] = ("truth", "reconstruction")
     """What the planned methods plan on, each of :data:`MODEL_KINDS` (baselines plan on
-    nothing and run once)."""
+    nothing and run once): by default the true forest and what a team has, the reconstruction
+    of the nadir photos."""
     pose_noise: tuple[float, float] | None = None
     """(sigma_m, sigma_deg): also judge every method's views as a drone would fly them, each
     pose off by :func:`nbvplan.pose_noise.perturbed_poses` (a consumer drone: about 1-3 m and
