@@ -40,7 +40,8 @@ import numpy as np
 import shapely
 from plan_quality import placed_log_det
 
-from nbvplan.planner import DEFAULT_SEARCH_VERTICES, PlannerConfig, default_bounds, plan_views
+from nbvplan.planner import PlannerConfig, default_bounds, plan_views
+from nbvplan.planner_config import DEFAULT_SEARCH_VERTICES
 from nbvplan.sim import (
     BENCHMARK_CONFIG,
     ForestConfig,

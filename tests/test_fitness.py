@@ -12,6 +12,7 @@ from nbvplan.fitness import (
     information_terms,
     log_det_packed,
 )
+from nbvplan.table_scoring import table_fitness, table_fitness_poses
 
 K = Intrinsics(width_px=200, height_px=200, focal_px=100.0)
 
@@ -128,7 +129,7 @@ def test_table_kernel_equals_the_numpy_estimate(toy_scene, kind, max_gsd_m):
         for _ in range(6):
             cam = Camera(rng.uniform([0, 0, z_range[0]], [20, 20, z_range[1]]),
                          rng.uniform(-90, -20), rng.uniform(0, 360), k)
-            kernel = state.table_fitness(kind, cam, vis, table)
+            kernel = table_fitness(state, kind, cam, vis, table)
             visible, weights = vis.estimated_visible(cam, table)
             expected = state.fitness(kind, cam, visible, weights)
             assert kernel == pytest.approx(expected, rel=1e-9, abs=1e-9)
@@ -164,10 +165,10 @@ def test_batch_table_kernel_equals_one_camera_at_a_time_and_threads_agree(toy_sc
         state = CoverageState(vis.points_w)
         for cam in placed:
             state.add_view(cam, vis.visible(cam))
-        results.append(state.table_fitness_poses(kind, genes[:, :3], rotations, k, vis, table,
-                                                 n_threads=threads))
+        results.append(table_fitness_poses(state, kind, genes[:, :3], rotations, k, vis, table,
+                                           n_threads=threads))
     np.testing.assert_array_equal(results[0], results[1])
-    one_by_one = [state.table_fitness(kind, Camera(g[:3], g[3], g[4], k), vis, table)
+    one_by_one = [table_fitness(state, kind, Camera(g[:3], g[3], g[4], k), vis, table)
                   for g in genes]
     np.testing.assert_allclose(results[1], one_by_one, rtol=1e-12)
     assert len(set(np.round(results[1], 6))) > 6  # the poses differ, and so do their scores

@@ -6,8 +6,9 @@ from conftest import toy_forest
 
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.errors import InputError
+from nbvplan.greedy_state import GreedyState
 from nbvplan.optimize import EvolutionConfig, SearchBounds, evolve
-from nbvplan.planner import PlannerConfig, _GreedyState, default_bounds
+from nbvplan.planner import PlannerConfig, default_bounds
 
 BOUNDS = SearchBounds(x_m=(0, 10), y_m=(-5, 5), z_m=(20, 30), pitch_deg=(-90, -10))
 
@@ -56,7 +57,7 @@ def test_ea_reaches_the_dense_grid_optimum_on_a_toy_scene(fitness):
     k = Intrinsics.from_hfov(160, 120, 70.0)
     initial = [Camera((x, y, 15.0), -90, 0, k) for x, y in [(5, 5), (15, 5), (5, 15), (15, 15)]]
     bounds = default_bounds(scene, z_range_m=(6.0, 16.0))
-    state = _GreedyState(scene, initial, PlannerConfig(fitness=fitness), "all")
+    state = GreedyState(scene, initial, PlannerConfig(fitness=fitness), "all")
 
     def objective(genes):
         return state.score_poses([Camera(g[:3], g[3], g[4], k) for g in genes])

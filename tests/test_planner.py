@@ -6,20 +6,13 @@ from conftest import grid_plane, toy_forest
 
 from nbvplan.camera import Camera
 from nbvplan.errors import InputError
+from nbvplan.greedy_state import GreedyState
 from nbvplan.optimize import EvolutionConfig
-from nbvplan.planner import (
-    FINE_TABLE_GRID,
-    PlannerConfig,
-    _GreedyState,
-    default_bounds,
-    plan_views,
-    reaches_below_surface,
-    roi_vertex_ids,
-    select_views,
-    stratified_sample,
-    table_grid_for,
-)
+from nbvplan.planner import PlannerConfig, default_bounds, plan_views, select_views
+from nbvplan.pose_box import FINE_TABLE_GRID, reaches_below_surface, table_grid_for
+from nbvplan.roi import roi_vertex_ids
 from nbvplan.scene import Scene
+from nbvplan.search_scoring import stratified_sample
 from nbvplan.visibility import VertexVisibility
 
 FAST = EvolutionConfig(population=16, generations=4)
@@ -182,8 +175,8 @@ def test_table_search_reports_exact_fitness_for_any_pose_box(toy_scene, intrinsi
                       config)
     assert plan.search == "table"
     # Each view's fitness is its exact fitness given the views before it.
-    exact_state = _GreedyState(toy_scene, nadir_grid, dataclasses.replace(config, exact=True),
-                               "all")
+    exact_state = GreedyState(toy_scene, nadir_grid, dataclasses.replace(config, exact=True),
+                              "all")
     for view in plan.views:
         seen = exact_state.visibility.visible(view.camera)
         assert view.fitness == pytest.approx(exact_state.fitness(view.camera, seen), rel=1e-9)
@@ -209,12 +202,12 @@ def test_stratified_sample_is_even_over_space_and_deterministic():
 @pytest.mark.parametrize("fitness", ["visibility", "geometry"])
 def test_sampled_search_estimates_the_exact_fitness(toy_scene, intrinsics, nadir_grid, fitness,
                                                     z_range):
-    from nbvplan.planner import _SampledScorer, cameras_of
+    from nbvplan.search_scoring import SampledScorer, cameras_of
 
     config = PlannerConfig(fitness=fitness, search_vertices=200)
     bounds = default_bounds(toy_scene, z_range_m=z_range)
-    state = _GreedyState(toy_scene, nadir_grid, config, "all")
-    scorer = _SampledScorer(state)
+    state = GreedyState(toy_scene, nadir_grid, config, "all")
+    scorer = SampledScorer(state)
     assert scorer.search == "table"
     assert len(scorer.sample) == 200 and scorer.scale == pytest.approx(state.visibility.n_points
                                                                        / 200)
@@ -245,7 +238,7 @@ def test_sampled_plan_reports_exact_fitness_and_stays_close_to_the_exact_plan(
     assert sampled.search == "table"
     assert sampled.n_search_vertices == 150 and exact.n_search_vertices == exact.n_roi_vertices
     assert exact.search == "exact"
-    check = _GreedyState(toy_scene, nadir_grid, dataclasses.replace(config, exact=True), "all")
+    check = GreedyState(toy_scene, nadir_grid, dataclasses.replace(config, exact=True), "all")
     for view in sampled.views:
         seen = check.visibility.visible(view.camera)
         assert view.fitness == pytest.approx(check.fitness(view.camera, seen), rel=1e-9)

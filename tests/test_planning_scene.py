@@ -10,8 +10,8 @@ from conftest import grid_plane, roof_on_posts
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.errors import InputError
 from nbvplan.ground import GroundModel, estimate_ground
-from nbvplan.planner import roi_vertex_ids
 from nbvplan.planning_scene import CanopyModel, canopy_top_m, planning_scene
+from nbvplan.roi import roi_vertex_ids
 from nbvplan.scene import FaceLabel, Scene
 from nbvplan.sim.reconstruction import ReconstructionConfig, reconstruct
 from nbvplan.visibility import VertexVisibility

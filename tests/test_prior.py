@@ -7,8 +7,9 @@ from conftest import combine, grid_plane
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.errors import InputError
 from nbvplan.fitness import CoverageState, PriorDiscount
+from nbvplan.greedy_state import GreedyState
 from nbvplan.optimize import EvolutionConfig
-from nbvplan.planner import PlannerConfig, _GreedyState, default_bounds, plan_views, select_views
+from nbvplan.planner import PlannerConfig, default_bounds, plan_views, select_views
 from nbvplan.prior import (
     RING_SHARES,
     TAIL_FACTOR,
@@ -18,6 +19,7 @@ from nbvplan.prior import (
     vertex_weights,
 )
 from nbvplan.scene import FaceLabel, Scene
+from nbvplan.table_scoring import table_fitness
 
 K = Intrinsics(width_px=200, height_px=200, focal_px=100.0)
 
@@ -184,10 +186,10 @@ def test_table_kernel_equals_the_exact_weighted_sum(toy_scene, kind, discount):
         cam = Camera(rng.uniform([0, 0, 5], [20, 20, 25]), rng.uniform(-90, -20),
                      rng.uniform(0, 360), k)
         visible, probabilities = vis.estimated_visible(cam, table)
-        kernel = state.table_fitness(kind, cam, vis, table)
+        kernel = table_fitness(state, kind, cam, vis, table)
         assert kernel == pytest.approx(state.fitness(kind, cam, visible, probabilities),
                                        rel=1e-9, abs=1e-9)
-        differs += kernel != pytest.approx(plain.table_fitness(kind, cam, vis, table), rel=1e-6)
+        differs += kernel != pytest.approx(table_fitness(plain, kind, cam, vis, table), rel=1e-6)
     assert differs >= 6  # the weights do change the scores
 
 
@@ -217,7 +219,7 @@ def test_the_prior_turns_the_view_to_the_likely_patch(fitness, side):
     picked = select_views(scene, [], candidates, 1, config, prior=prior)
     assert picked.views[0].camera.position_m[0] == 15.0 * side
     # Without the prior both patches are worth the same to brute force.
-    plain = _GreedyState(scene, [], config, "all")
+    plain = GreedyState(scene, [], config, "all")
     seen = [plain.visibility.visible(c) for c in candidates]
     scores = plain.score(candidates, seen)
     assert scores[0] == pytest.approx(scores[1], rel=1e-9)
@@ -262,9 +264,9 @@ def test_sampled_search_reports_the_exact_weighted_fitness(toy_scene, intrinsics
                            evolution=EvolutionConfig(population=20, generations=4))
     plan = plan_views(toy_scene, nadir_grid, intrinsics, 2, bounds, np.random.default_rng(0),
                       config, prior=prior)
-    check = _GreedyState(toy_scene, nadir_grid, PlannerConfig(fitness=fitness, exact=True,
-                                                              prior_discount=discount),
-                         "all", prior)
+    check = GreedyState(toy_scene, nadir_grid, PlannerConfig(fitness=fitness, exact=True,
+                                                             prior_discount=discount),
+                        "all", prior)
     for view in plan.views:
         seen = check.visibility.visible(view.camera)
         assert view.fitness == pytest.approx(check.fitness(view.camera, seen), rel=1e-9)

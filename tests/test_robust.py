@@ -9,18 +9,14 @@ from conftest import box, combine, grid_plane, toy_forest
 
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.errors import InputError
+from nbvplan.greedy_state import GreedyState
 from nbvplan.optimize import EvolutionConfig, SearchBounds
-from nbvplan.planner import (
-    PerturbedCopies,
-    PlannerConfig,
-    _GreedyState,
-    _SampledScorer,
-    default_bounds,
-    plan_views,
-    robust_scores,
-)
+from nbvplan.planner import PlannerConfig, default_bounds, plan_views
 from nbvplan.pose_noise import perturbed_poses
+from nbvplan.robust_copies import PerturbedCopies, robust_scores
 from nbvplan.scene import Scene
+from nbvplan.search_scoring import SampledScorer
+from nbvplan.table_scoring import table_fitness
 from nbvplan.visibility import VertexVisibility
 
 FAST = EvolutionConfig(population=16, generations=4)
@@ -52,7 +48,7 @@ def roof():
 
 
 def test_the_slit_wins_as_planned_and_the_opening_under_pose_error(roof):
-    state = _GreedyState(roof, [], PlannerConfig(), "all")
+    state = GreedyState(roof, [], PlannerConfig(), "all")
     slit, opening = (Camera((x, 0.0, 20.0), -90.0, 90.0, NARROW) for x in (-8.0, 8.0))
     plain = state.score_poses([slit, opening])
     assert plain[0] > 1.05 * plain[1]
@@ -105,7 +101,7 @@ def test_robust_fitness_is_the_mean_over_the_copies(toy_scene, intrinsics, nadir
     copies = PerturbedCopies.for_view(config, np.random.default_rng(7))
     assert copies.noise.shape == (5, 5)
     flown = perturbed_poses([view.camera] * 5, copies.noise, 2.0, 1.5)
-    state = _GreedyState(toy_scene, nadir_grid, config, "all")
+    state = GreedyState(toy_scene, nadir_grid, config, "all")
     visibility = VertexVisibility(toy_scene)
     brute = np.mean([state.fitness(c, visibility.visible(c)) for c in flown])
     assert view.robust_fitness == pytest.approx(brute, rel=1e-12)
@@ -116,8 +112,8 @@ def test_robust_fitness_is_the_mean_over_the_copies(toy_scene, intrinsics, nadir
 
 def test_one_kernel_batch_scores_like_each_copy_alone(toy_scene, intrinsics, nadir_grid):
     config = PlannerConfig(search_vertices=300, robust=(2.0, 1.5), robust_copies=4)
-    state = _GreedyState(toy_scene, nadir_grid, config, "all")
-    scorer = _SampledScorer(state)
+    state = GreedyState(toy_scene, nadir_grid, config, "all")
+    scorer = SampledScorer(state)
     bounds = default_bounds(toy_scene)
     genes = bounds.sample(6, np.random.default_rng(2))
     copies = PerturbedCopies(np.random.default_rng(3).standard_normal((4, 5)), 2.0, 1.5)
@@ -125,8 +121,8 @@ def test_one_kernel_batch_scores_like_each_copy_alone(toy_scene, intrinsics, nad
     positions = bounds.positions_m(genes)
     cameras = [Camera(p, g[3], g[4], intrinsics) for p, g in zip(positions, genes, strict=True)]
     scale = state.visibility.n_points / len(scorer.sample)
-    one_by_one = [np.mean([scale * state.coverage.table_fitness(
-        "visibility", c, scorer.visibility, scorer.table, scorer.state_index)
+    one_by_one = [np.mean([scale * table_fitness(
+        state.coverage, "visibility", c, scorer.visibility, scorer.table, scorer.state_index)
         for c in perturbed_poses([camera] * 4, copies.noise, 2.0, 1.5)]) for camera in cameras]
     np.testing.assert_allclose(batch, one_by_one, rtol=1e-12)
 

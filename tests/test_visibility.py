@@ -242,12 +242,13 @@ def test_max_gsd_drops_exactly_the_vertices_whose_footprint_exceeds_it_on_a_tilt
     np.testing.assert_array_equal(np.sort(ids), expected)
     assert np.all(weights == 1.0)  # nothing occludes a plane
     from nbvplan.fitness import CoverageState
+    from nbvplan.table_scoring import table_fitness
 
     state = CoverageState(ruled.points_w)
     alpha = state.alpha[0]  # every vertex unseen: the same weight for all
-    kernel = state.table_fitness("visibility", camera, ruled, table)
+    kernel = table_fitness(state, "visibility", camera, ruled, table)
     assert kernel / alpha == pytest.approx(len(expected), abs=1e-6)
-    assert state.table_fitness("visibility", camera, VertexVisibility(scene), table) / alpha \
+    assert table_fitness(state, "visibility", camera, VertexVisibility(scene), table) / alpha \
         == pytest.approx(len(free), abs=1e-6)
 
 

@@ -27,7 +27,7 @@ discounted by how often the vertex was already seen (:class:`PriorDiscount`):
 Without a prior both are the paper's criteria. J_d of the placed views (``total_log_det``) is
 the sum of the gains each placed view scored, so a placed view's score is the next baseline.
 :class:`CoverageState` is the one place that forms these weights, for the exact scores, the
-depth-table kernels and every re-scoring alike.
+depth-table kernels (:mod:`nbvplan.table_scoring`) and every re-scoring alike.
 
 Both states are updated in place when a view is placed, never recomputed from all cameras.
 """
@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from nbvplan.camera import Camera, Intrinsics
+from nbvplan.camera import Camera
 from nbvplan.checks import check_choice, check_number
 from nbvplan.errors import InputError
 from nbvplan.segments import DEFAULT_P_VIEW
@@ -199,7 +199,6 @@ class CoverageState:
         self.total_log_det = self._weighted_sum(self.log_det, self.gain_weight)
         """J_d of the placed views: sum_i w_i log det(I_i + eps Id) at the start, plus each
         placed view's weighted gains (the same sum, but under the detection discount)."""
-        self._workspace: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def _discount(self, view_counts: np.ndarray) -> np.ndarray:
         """J_v's per-vertex discount of ``view_counts``: the one place it is formed."""
@@ -258,130 +257,11 @@ class CoverageState:
         return self.total_log_det + self._weighted_sum(gained, self.gain_weight[visible],
                                                        weights)
 
-    def table_fitness(self, kind: str, camera: Camera, visibility, table,
-                      state_index: np.ndarray | None = None) -> float:
-        """J_v or J_d of a candidate with visibility estimated from the depth table.
-
-        Parameters
-        ----------
-        visibility : the :class:`~nbvplan.visibility.VertexVisibility` of the vertices to sum
-            over: this state's vertices in the same order, or a subset of them
-        table : the scene's :class:`~nbvplan.visibility.DepthTable`, with rows for those
-            vertices (the rays a lookup needs are cast on the way)
-        state_index : (K,) int64, for a subset: the index into this state of each of
-            ``visibility``'s vertices in its cell order; None when ``visibility`` covers this
-            state's vertices one to one
-
-        One compiled pass (:func:`nbvplan.kernels.table_fitness_batch`) does the frustum test,
-        the bilinear lookup and the weighted sum; it equals :meth:`fitness` with the weights of
-        :meth:`VertexVisibility.estimated_visible`.
-        """
-        return float(self.table_fitness_poses(kind, camera.center_w[None],
-                                              camera.rotation_cam_from_world[None],
-                                              camera.intrinsics, visibility, table,
-                                              state_index)[0])
-
-    def table_fitness_poses(self, kind: str, centres_w: np.ndarray,
-                            rotations_cam_from_world: np.ndarray, intrinsics: Intrinsics,
-                            visibility, table, state_index: np.ndarray | None = None,
-                            n_threads: int = 1, table_rows: np.ndarray | None = None
-                            ) -> np.ndarray:
-        """:meth:`table_fitness` of many poses in compiled calls (no Camera objects).
-
-        Parameters
-        ----------
-        centres_w : (P, 3) float64 camera centres, metres, world frame
-        rotations_cam_from_world : (P, 3, 3) float64, as :func:`nbvplan.camera.
-            rotation_cam_from_world` gives them
-        intrinsics : shared by the poses
-        visibility, table, state_index : as for :meth:`table_fitness`
-        n_threads : threads over the poses (the kernel releases the GIL)
-        table_rows : (K,) int64, optional: ``table.rows(visibility.sorted_vertex_ids)``,
-            for a caller that scores many batches
-
-        One round: every pose is scored from the bins already cast; the rays of the bins some
-        pose needed but the table lacked are cast; the vertices that waited for them are
-        added. The sum does not depend on the threads.
-
-        Returns
-        -------
-        (P,) float64, equal to :meth:`table_fitness` of each pose.
-        """
-        from nbvplan.kernels import (
-            GEOMETRY,
-            VISIBILITY,
-            table_fitness_batch,
-            table_fitness_pending,
-        )
-        from nbvplan.visibility import (
-            DEPTH_OF_CODE,
-            MIN_DEPTH_M,
-            NOT_CAST,
-            REQUESTED,
-            frustum_normals,
-            run_threads,
-        )
-
-        if kind not in FITNESS_KINDS:
-            raise InputError("", "fitness", f"must be one of {', '.join(FITNESS_KINDS)}, "
-                             f"got {kind!r}")
-        if state_index is None:
-            state_index = visibility.sorted_subset_index
-        if table_rows is None:
-            table_rows = table.rows(visibility.sorted_vertex_ids)
-        centres = np.ascontiguousarray(centres_w, dtype=np.float64)
-        rotations = np.ascontiguousarray(rotations_cam_from_world, dtype=np.float64)
-        normals = np.ascontiguousarray(frustum_normals(rotations, intrinsics))
-        cells = visibility.cells
-        code = VISIBILITY if kind == "visibility" else GEOMETRY
-        out = np.zeros(len(centres))
-
-        n_rows = len(table_rows)
-        max_gsd = math.inf if visibility.max_gsd_m is None else float(visibility.max_gsd_m)
-        arguments = (self.alpha,
-                     self._kernel_weight if kind == "visibility" else self.gain_weight,
-                     self.information, self.log_det, intrinsics.focal_px, self.prior.eps)
-
-        def score(item):
-            index, part = item
-            values = np.zeros(part.stop - part.start)
-            # Room for every lookup: no request can be dropped, so every round sees the same
-            # bins whatever the threads. Kept from call to call (one pair per chunk): fresh
-            # pages cost a fault each.
-            capacity = len(values) * n_rows
-            requests, pending = self._workspace.get(index, (None, None))
-            if requests is None or len(requests) < capacity:
-                requests = np.empty((capacity, 2), dtype=np.int64)
-                pending = np.empty((capacity, 2), dtype=np.int64)
-                self._workspace[index] = (requests, pending)
-            counts = np.zeros(2, dtype=np.int64)
-            table_fitness_batch(visibility.sorted_points_w, state_index, table_rows,
-                                cells.start, cells.stop, cells.centres, cells.radii,
-                                centres[part], normals[part], rotations[part], MIN_DEPTH_M,
-                                visibility.sorted_normals_w, max_gsd, table.codes,
-                                DEPTH_OF_CODE, table.grid, code, *arguments,
-                                values, requests, counts[0:1], pending, counts[1:2])
-            return values, requests[:counts[0]], pending, counts[1:2]
-
-        def finish(item) -> None:
-            part, (values, _, pending, n_pending) = item
-            table_fitness_pending(visibility.sorted_points_w, state_index, table_rows,
-                                  centres[part], rotations[part], table.codes, DEPTH_OF_CODE,
-                                  table.grid, code, *arguments, pending, n_pending, values)
-            out[part] = values
-
-        cuts = np.linspace(0, len(centres), min(n_threads, len(centres)) + 1).astype(int)
-        parts = [slice(a, b) for a, b in zip(cuts[:-1], cuts[1:], strict=True) if b > a]
-        try:
-            results = run_threads(list(enumerate(parts)), score, n_threads)
-            requests = np.concatenate([r for _, r, _, _ in results])
-            table.cast_requests(requests[:, 0], requests[:, 1], n_threads)
-        except BaseException:
-            # Interrupted between asking and casting: the bins asked for are asked again.
-            table.codes[table.codes == REQUESTED] = NOT_CAST
-            raise
-        run_threads(list(zip(parts, results, strict=True)), finish, n_threads)
-        return out + self.baseline(kind)
+    def term_weight(self, kind: str) -> np.ndarray:
+        """(N,) float64 what multiplies each vertex's term of ``kind`` besides J_v's discount
+        ``alpha``, as the depth-table kernels take it (:mod:`nbvplan.table_scoring`): w_i for
+        J_v (1 without a prior), ``gain_weight`` for J_d."""
+        return self._kernel_weight if kind == "visibility" else self.gain_weight
 
     def baseline(self, kind: str) -> float:
         """The fitness of a candidate that sees nothing: 0 for J_v, the placed views' J_d."""

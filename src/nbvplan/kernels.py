@@ -9,7 +9,7 @@ score in parallel on threads.
 The depth table is filled lazily: where a lookup meets a bin whose ray is not cast yet, the
 kernel marks it requested, lists it, and lists the vertex as pending for that candidate; the
 caller casts the listed rays and adds the pending vertices (:func:`table_fitness_pending`,
-:meth:`nbvplan.fitness.CoverageState.table_fitness_poses`). A round sees only the bins cast
+:func:`nbvplan.table_scoring.table_fitness_poses`). A round sees only the bins cast
 before it, so a candidate's sum does not depend on the order in which candidates or threads
 asked for them.
 

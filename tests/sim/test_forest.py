@@ -523,7 +523,7 @@ def test_the_surround_continues_trees_terrain_and_ground():
 def test_the_default_pose_box_lies_over_forest(default_forest):
     # The area grown by the planner's margin: its margin is under the crowns as much as the area
     # is, and the ground reaches a crown radius past it on every side.
-    from nbvplan.planner import DEFAULT_AREA_MARGIN_M
+    from nbvplan.pose_box import DEFAULT_AREA_MARGIN_M
 
     assert default_forest.config.surround_m == DEFAULT_SURROUND_M >= DEFAULT_AREA_MARGIN_M
     lo, hi = -DEFAULT_AREA_MARGIN_M, 30.0 + DEFAULT_AREA_MARGIN_M

@@ -28,7 +28,7 @@ from rich.table import Table
 from nbvplan.checks import check_integer
 from nbvplan.errors import InputError
 from nbvplan.fitness import FITNESS_KINDS, PRIOR_DISCOUNTS
-from nbvplan.planner import ROI_KINDS
+from nbvplan.roi import ROI_KINDS
 from nbvplan.runs.inputs import CANOPY_KINDS, SceneModel
 
 console = Console(stderr=True)

@@ -26,7 +26,7 @@ from nbvplan.errors import InputError
 from nbvplan.io.atomic import write_text_atomic
 from nbvplan.io.cameras import CameraFile, CameraRecord, GeoOrigin, MeshFrame
 from nbvplan.optimize import GenerationStats, SearchBounds
-from nbvplan.planner import Plan, PlannedView
+from nbvplan.planner_config import Plan, PlannedView
 
 
 def band_record(bounds: SearchBounds, position_m) -> dict:

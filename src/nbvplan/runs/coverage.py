@@ -19,7 +19,7 @@ inside (the layers cropped to them), the segment tables of ``coverage``, ``plan`
 The ground (:func:`ground_faces`): the mesh's faces labelled ground (a simulated forest's, or
 the ground model's with ``--ground``, which the planning scene labels so), else the faces
 whose corners are all ground by the lowest-surface rule of ``--roi ground``
-(:func:`nbvplan.planner.roi_vertex_ids`). Every GIS layer lies in the mesh frame's map CRS
+(:func:`nbvplan.roi.roi_vertex_ids`). Every GIS layer lies in the mesh frame's map CRS
 (:attr:`MeshFrame.map_crs <nbvplan.io.frames.MeshFrame.map_crs>`), so it needs the frame: given
 (``--crs``/``--origin``), the mesh's own (OpenDroneMap), or the camera file's.
 
@@ -54,7 +54,8 @@ from nbvplan.io.gis import (
     write_unseen_layer,
 )
 from nbvplan.io.mesh import write_ply
-from nbvplan.planner import MAX_GSD_M, roi_vertex_ids
+from nbvplan.planner_config import MAX_GSD_M
+from nbvplan.roi import roi_vertex_ids
 from nbvplan.runs.inputs import (
     NO_FRAME,
     CameraSource,
@@ -220,7 +221,7 @@ def ground_coverage(scene: Scene, frame: MeshFrame, cell_m: float, source: str =
 
 def area_mask(scene: Scene, area) -> np.ndarray | None:
     """(N,) bool: the vertices in the search area ``area`` (mesh frame, see
-    :func:`nbvplan.planner.roi_vertex_ids`); None without one."""
+    :func:`nbvplan.roi.roi_vertex_ids`); None without one."""
     if area is None:
         return None
     inside = np.zeros(scene.n_vertices, dtype=bool)

@@ -30,8 +30,8 @@ from nbvplan.io.frames import MeshFrame, as_frame, mesh_georeference
 from nbvplan.io.gis import SEGMENT_SUFFIXES, local_geometry, read_segments
 from nbvplan.io.mesh import load_scene
 from nbvplan.io.terrain import read_ground_raster
-from nbvplan.planner import roi_vertex_ids
 from nbvplan.planning_scene import CanopyModel, PlanningScene, planning_scene
+from nbvplan.roi import roi_vertex_ids
 from nbvplan.scene import Scene
 
 CANOPY_KINDS = ("mesh", "slab")

@@ -27,19 +27,10 @@ from nbvplan.io.cameras import CameraFile, CameraRecord, write_camera_file
 from nbvplan.io.checkpoint import input_fingerprint
 from nbvplan.io.plan_file import plan_camera_file
 from nbvplan.optimize import EvolutionConfig, GenerationStats, SearchBounds
-from nbvplan.planner import (
-    DEFAULT_AREA_MARGIN_M,
-    DEFAULT_CLEARANCE_M,
-    DEFAULT_PITCH_RANGE_DEG,
-    DEFAULT_ROBUST_COPIES,
-    DEFAULT_SEARCH_VERTICES,
-    ROI_KINDS,
-    Plan,
-    PlannedView,
-    PlannerConfig,
-    default_bounds,
-    plan_views,
-)
+from nbvplan.planner import PlannerConfig, default_bounds, plan_views
+from nbvplan.planner_config import DEFAULT_ROBUST_COPIES, DEFAULT_SEARCH_VERTICES, Plan, PlannedView
+from nbvplan.pose_box import DEFAULT_AREA_MARGIN_M, DEFAULT_CLEARANCE_M, DEFAULT_PITCH_RANGE_DEG
+from nbvplan.roi import ROI_KINDS
 from nbvplan.runs.coverage import (
     GroundOptions,
     check_segments_path,

@@ -14,8 +14,8 @@ from nbvplan.errors import InputError
 from nbvplan.fitness import PRIOR_DISCOUNTS, PriorDiscount
 from nbvplan.io.frames import MeshFrame
 from nbvplan.io.prior import IPP_PREFIX, ipp_in_frame, parse_ipp, read_prior_raster
-from nbvplan.planner import roi_vertex_ids
 from nbvplan.prior import RingPrior, check_rings, vertex_weights
+from nbvplan.roi import roi_vertex_ids
 from nbvplan.scene import Scene
 
 NO_PRIOR_FRAME = ("needs the mesh frame's geography: give --origin LAT,LON,ALT (local ENU) or "

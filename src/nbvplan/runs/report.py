@@ -43,8 +43,8 @@ from nbvplan.io.atomic import ensure_writable_dir, write_text_atomic
 from nbvplan.io.cameras import CameraRecord, read_camera_file
 from nbvplan.io.mesh import load_scene
 from nbvplan.io.study_file import read_results_json, read_study_config
-from nbvplan.planner import roi_vertex_ids
 from nbvplan.report.html import DEFAULT_MAX_FACES, ReportCamera, ReportInputs, ViewSet, report_html
+from nbvplan.roi import roi_vertex_ids
 from nbvplan.runs.export import takeoff_point
 from nbvplan.scene import Scene
 from nbvplan.sim.render import render

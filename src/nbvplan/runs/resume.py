@@ -24,7 +24,7 @@ from nbvplan.io.checkpoint import (
 )
 from nbvplan.io.plan_file import plan_camera_file, planned_view
 from nbvplan.optimize import SearchBounds
-from nbvplan.planner import PlannedView
+from nbvplan.planner_config import PlannedView
 
 PLAN_NAME = "plan.json"
 

@@ -24,7 +24,9 @@ from nbvplan.io.atomic import ensure_writable_dir
 from nbvplan.io.checkpoint import input_fingerprint
 from nbvplan.io.mesh import write_ply
 from nbvplan.io.plan_file import write_ranking_csv
-from nbvplan.planner import ROI_KINDS, Plan, PlannedView, PlannerConfig, select_views
+from nbvplan.planner import PlannerConfig, select_views
+from nbvplan.planner_config import Plan, PlannedView
+from nbvplan.roi import ROI_KINDS
 from nbvplan.runs.coverage import (
     GroundOptions,
     area_colors,
@@ -62,7 +64,7 @@ class SelectOptions:
     fitness: str = "visibility"
     """One of :data:`~nbvplan.fitness.FITNESS_KINDS`."""
     roi: str = "all"
-    """One of :data:`~nbvplan.planner.ROI_KINDS`."""
+    """One of :data:`~nbvplan.roi.ROI_KINDS`."""
     model: SceneModel = field(default_factory=SceneModel)
     """What the planner makes of the mesh: the ground under it and its canopy."""
     n_threads: int | None = None

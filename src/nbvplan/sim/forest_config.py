@@ -20,7 +20,7 @@ from nbvplan.errors import InputError
 
 DEFAULT_SURROUND_M = 20.0
 """The forest goes on this far beyond the area by default, metres: the planner's pose box
-(the area grown by :data:`nbvplan.planner.DEFAULT_AREA_MARGIN_M`, 15 m) lies over forest, and
+(the area grown by :data:`nbvplan.pose_box.DEFAULT_AREA_MARGIN_M`, 15 m) lies over forest, and
 so do the crowns of the trees just beyond it (radii up to 4.5 m)."""
 
 MAX_SLOPE_WAVELENGTHS = 4.0

@@ -37,16 +37,10 @@ from nbvplan.fitness import PriorDiscount
 from nbvplan.flight import SafetyConfig, flyable_points
 from nbvplan.ground import GroundModel, estimate_ground
 from nbvplan.optimize import EvolutionConfig
-from nbvplan.planner import (
-    DEFAULT_AREA_MARGIN_M,
-    DEFAULT_PITCH_RANGE_DEG,
-    DEFAULT_ROBUST_COPIES,
-    MAX_GSD_M,
-    PlannerConfig,
-    default_bounds,
-    plan_views,
-)
+from nbvplan.planner import PlannerConfig, default_bounds, plan_views
+from nbvplan.planner_config import DEFAULT_ROBUST_COPIES, MAX_GSD_M
 from nbvplan.planning_scene import CanopyModel, planning_scene
+from nbvplan.pose_box import DEFAULT_AREA_MARGIN_M, DEFAULT_PITCH_RANGE_DEG
 from nbvplan.pose_noise import check_pose_noise, perturbed_poses
 from nbvplan.prior import check_rings
 from nbvplan.scene import Scene
