@@ -35,7 +35,7 @@ def main() -> None:
         views = np.column_stack([rng.uniform(-40, 40, (args.views, 2)),
                                  rng.uniform(20, 40, args.views)])
         plan = split_sorties(views, np.ones(args.views), HOME, 1, flight,
-                             keep_shorter_local_tour=False)
+                             keep_shorter_local_tour=False, rng=np.random.default_rng(0))
         local = order_views(views, climb, np.random.default_rng(0), flight.restarts)
         local_s = sortie_time_s(HOME, views, local, flight)
         ratios.append(plan.longest_s / local_s)
@@ -50,7 +50,7 @@ def main() -> None:
                                      rng.uniform(20, 40, args.views)])
             start = time.perf_counter()
             plan = split_sorties(views, np.ones(args.views), HOME, 3, flight,
-                                 solution_limit=limit)
+                                 solution_limit=limit, rng=np.random.default_rng(0))
             seconds.append(time.perf_counter() - start)
             longest.append(plan.longest_s)
         print(f"  limit {limit:>3}: longest median {np.median(longest):.1f} s, solver median "

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from numpy.random import default_rng
 
 from nbvplan.errors import InputError
 from nbvplan.flight import FlightConfig, order_views
@@ -30,7 +31,7 @@ CORNERS = np.array([[10.0, 10.0, 20.0], [-10.0, -10.0, 20.0], [10.0, -10.0, 20.0
 def test_two_sorties_over_a_square_take_adjacent_corners():
     """Four views at the corners of a square around home, at the climb point's height: the
     best two sorties fly two adjacent corners each (a side, not a diagonal)."""
-    plan = split_sorties(CORNERS, np.ones(4), HOME, 2, FLIGHT)
+    plan = split_sorties(CORNERS, np.ones(4), HOME, 2, FLIGHT, rng=default_rng(0))
     assert plan.dropped == () and sorted(len(s) for s in plan.sorties) == [2, 2]
     for sortie in plan.sorties:
         a, b = CORNERS[list(sortie)]
@@ -45,7 +46,8 @@ def test_every_view_once_and_every_sortie_within_its_battery():
     rng = np.random.default_rng(3)
     views = np.column_stack([rng.uniform(-40, 40, (24, 2)), rng.uniform(20, 40, 24)])
     values = rng.uniform(1, 10, 24)
-    plan = split_sorties(views, values, HOME, 3, FLIGHT, budget_s=160.0, solution_limit=20)
+    plan = split_sorties(views, values, HOME, 3, FLIGHT, budget_s=160.0, solution_limit=20,
+                         rng=default_rng(0))
     flown = [v for sortie in plan.sorties for v in sortie]
     assert sorted(flown + list(plan.dropped)) == list(range(24))
     assert len(flown) == len(set(flown))
@@ -55,14 +57,14 @@ def test_every_view_once_and_every_sortie_within_its_battery():
         assert seconds <= 160.0
     # The same input, the same sorties.
     assert plan == split_sorties(views, values.copy(), HOME, 3, FLIGHT, budget_s=160.0,
-                                 solution_limit=20)
+                                 solution_limit=20, rng=default_rng(0))
 
 
 def test_views_that_no_sortie_can_hold_are_dropped_lowest_value_first():
     # Four views 30 m out in four directions: one sortie of 60 s holds only some of them.
     views = np.array([[30.0, 0, 20], [-30.0, 0, 20], [0, 30.0, 20], [0, -30.0, 20]])
     values = np.array([4.0, 1.0, 3.0, 2.0])
-    plan = split_sorties(views, values, HOME, 1, FLIGHT, budget_s=60.0)
+    plan = split_sorties(views, values, HOME, 1, FLIGHT, budget_s=60.0, rng=default_rng(0))
     assert plan.dropped and all(t <= 60.0 for t in plan.flight_times_s)
     kept = set(plan.sorties[0])
     # Whatever was dropped is worth no more than anything kept.
@@ -73,7 +75,7 @@ def test_views_that_no_sortie_can_hold_are_dropped_lowest_value_first():
 def test_one_sortie_is_never_longer_than_the_local_search_tour():
     rng = np.random.default_rng(7)
     views = np.column_stack([rng.uniform(-50, 50, (15, 2)), np.full(15, 25.0)])
-    plan = split_sorties(views, np.ones(15), HOME, 1, FLIGHT, solution_limit=20)
+    plan = split_sorties(views, np.ones(15), HOME, 1, FLIGHT, solution_limit=20, rng=default_rng(0))
     climb = HOME + [0, 0, FLIGHT.takeoff_height_m]
     local = order_views(views, climb, np.random.default_rng(0), FLIGHT.restarts)
     assert plan.longest_s <= sortie_time_s(HOME, views, local, FLIGHT) + 1e-9
@@ -81,21 +83,22 @@ def test_one_sortie_is_never_longer_than_the_local_search_tour():
 
 def test_bad_input():
     with pytest.raises(InputError, match="n_sorties"):
-        split_sorties(CORNERS, np.ones(4), HOME, 0, FLIGHT)
+        split_sorties(CORNERS, np.ones(4), HOME, 0, FLIGHT, rng=default_rng(0))
     with pytest.raises(InputError, match="positions_w"):
-        split_sorties(np.full((2, 3), np.nan), np.ones(2), HOME, 1, FLIGHT)
+        split_sorties(np.full((2, 3), np.nan), np.ones(2), HOME, 1, FLIGHT, rng=default_rng(0))
     with pytest.raises(InputError, match="values"):
-        split_sorties(CORNERS, -np.ones(4), HOME, 1, FLIGHT)
+        split_sorties(CORNERS, -np.ones(4), HOME, 1, FLIGHT, rng=default_rng(0))
     with pytest.raises(InputError, match="budget_s"):
-        split_sorties(CORNERS, np.ones(4), HOME, 1, FLIGHT, budget_s=10.0)
-    assert split_sorties(np.zeros((0, 3)), np.zeros(0), HOME, 2, FLIGHT).sorties == ()
+        split_sorties(CORNERS, np.ones(4), HOME, 1, FLIGHT, budget_s=10.0, rng=default_rng(0))
+    assert split_sorties(np.zeros((0, 3)), np.zeros(0), HOME, 2, FLIGHT,
+                         rng=default_rng(0)).sorties == ()
 
 
 def test_each_sortie_flies_from_its_own_home_when_given_one_per_drone():
     homes = np.array([[-60.0, 0.0, 0.0], [60.0, 0.0, 0.0]])
     views = np.array([[-50.0, 5.0, 20.0], [-45.0, -5.0, 20.0], [45.0, 5.0, 20.0],
                       [50.0, -5.0, 20.0]])
-    plan = split_sorties(views, np.ones(4), homes, 2, FLIGHT)
+    plan = split_sorties(views, np.ones(4), homes, 2, FLIGHT, rng=default_rng(0))
     assert plan.dropped == () and len(plan.sorties) == 2
     for sortie, home in zip(plan.sorties, plan.homes, strict=True):
         # Each near home flies the two views on its own side.
@@ -104,7 +107,7 @@ def test_each_sortie_flies_from_its_own_home_when_given_one_per_drone():
                                      strict=True):
         assert seconds == pytest.approx(sortie_time_s(homes[home], views, sortie, FLIGHT))
     with pytest.raises(InputError, match="home_w"):
-        split_sorties(views, np.ones(4), homes[:1], 2, FLIGHT)
+        split_sorties(views, np.ones(4), homes[:1], 2, FLIGHT, rng=default_rng(0))
 
 
 def test_a_timed_path_takes_the_flight_time_and_holds_at_each_view():

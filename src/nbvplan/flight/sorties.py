@@ -98,7 +98,7 @@ def sortie_time_s(home_w: np.ndarray, positions_w: np.ndarray, order, flight: Fl
 
 
 def split_sorties(positions_w, values, home_w, n_sorties: int, flight: FlightConfig,
-                  budget_s: float | None = None, rng: np.random.Generator | None = None,
+                  budget_s: float | None = None, *, rng: np.random.Generator,
                   solution_limit: int = SOLUTION_LIMIT,
                   keep_shorter_local_tour: bool = True) -> SortiePlan:
     """Split the views over at most ``n_sorties`` sorties (see the module docstring).
@@ -113,7 +113,8 @@ def split_sorties(positions_w, values, home_w, n_sorties: int, flight: FlightCon
     flight : how the drone flies; ``max_flight_time_s`` is the budget unless ``budget_s``
     budget_s : each sortie's flight-time budget in seconds; None: ``flight.max_flight_time_s``,
         or no limit
-    rng : seeds the 2-opt restarts of the one-sortie comparison
+    rng : seeds the 2-opt restarts of the one-sortie comparison (the caller's: the core
+        never draws from a generator of its own)
     solution_limit : solutions the solver's local search may visit (more: better, slower)
     keep_shorter_local_tour : with one sortie, keep the 2-opt/Or-opt tour where it is shorter
         than the solver's (False: the solver's own, for comparing the two)
@@ -138,8 +139,6 @@ def split_sorties(positions_w, values, home_w, n_sorties: int, flight: FlightCon
     budget = flight.max_flight_time_s if budget_s is None else budget_s
     if n == 0:
         return SortiePlan((), (), ())
-    rng = np.random.default_rng(0) if rng is None else rng
-
     climbs = homes + np.array([0.0, 0.0, flight.takeoff_height_m])
     depots = len(climbs)
     nodes = np.vstack([climbs, positions])
