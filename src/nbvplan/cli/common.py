@@ -25,7 +25,6 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from nbvplan.checks import check_integer
 from nbvplan.errors import InputError
 from nbvplan.fitness import FITNESS_KINDS, PRIOR_DISCOUNTS
 from nbvplan.roi import ROI_KINDS
@@ -180,12 +179,6 @@ def search_area_options(text: str | None):
                          "mesh frame) or a .geojson or .kml file") from None
     with option_errors():
         return SearchAreaOptions(box_m=box)
-
-
-def check_seed(seed: int) -> None:
-    """``--seed`` is an integer >= 0."""
-    with option_errors():
-        check_integer("seed", seed, 0)
 
 
 class LazyProgress:
