@@ -2,7 +2,7 @@
 
 :func:`report_html` takes what the report shows — the mesh, each camera with its numbers, the
 coverage counts, the routes, the figure files — and returns the page as text. It reads no
-file and computes no visibility (``nbvplan.cli_report`` does both); it only encodes.
+file and computes no visibility (:func:`nbvplan.runs.report.run_report` does both); it only encodes.
 
 The page needs no network: the viewer (``viewer.js`` and ``viewer.css`` beside this module, a
 small hand-written WebGL viewer) is inlined, and so is every byte of data: the mesh as base64 of
