@@ -151,8 +151,9 @@ def test_simulate_writes_results_summary_and_figures(tmp_path):
     assert "| visibility |" in summary and "N = 2" in summary
     # The console shows the summary as written, "[min, max]" included (not read as markup).
     assert "mean [min, max]" in summary and "mean [min, max]" in result.output
-    for figure in ("targets_seen.png", "target_pixels.png", "convergence_visibility.png",
-                   "alpha.png", "example_scene.png"):
+    # targets_seen.png at the headline 4 px, targets_seen_1px.png at the paper's one pixel.
+    for figure in ("targets_seen.png", "targets_seen_1px.png", "target_pixels.png",
+                   "convergence_visibility.png", "alpha.png", "example_scene.png"):
         assert (out / figure).stat().st_size > 5000, figure
 
     # As if stopped after run 0: --resume runs only run 1 and ends with the same numbers.

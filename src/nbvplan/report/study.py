@@ -24,6 +24,7 @@ from nbvplan.sim.study import (
     ROBUST_SUFFIX,
     RunResult,
     StudyConfig,
+    headline_extent_px,
     method_of,
 )
 
@@ -39,13 +40,22 @@ def write_study_figures(out_dir: Path, config: StudyConfig, results: Sequence[Ru
     views = np.arange(config.views + 1)
     n_targets = results[0].n_targets
     methods = list(results[0].methods)
-    seen = {m: np.array([r.methods[m].targets_seen for r in results]) for m in methods}
     pixels = {m: np.array([r.methods[m].target_pixels for r in results]) for m in methods}
-    path = out_dir / "targets_seen.png"
-    curves_figure(views, seen, path, "targets seen by at least one camera",
-                  f"Hidden targets seen ({len(results)} forests, mean and min-max)",
-                  total=n_targets)
-    written.append(path)
+    # targets_seen.png counts at the summary's headline criterion (4 px by default), as the
+    # study reads; targets_seen_1px.png keeps the paper's one pixel where that differs.
+    extent = headline_extent_px(config)
+    figures = {extent: "targets_seen.png"} | ({} if extent == 1 else {1: "targets_seen_1px.png"})
+    for criterion, name in figures.items():
+        seen = {m: np.array([r.methods[m].targets_seen if criterion == 1 else
+                             r.methods[m].targets_detected[criterion] for r in results])
+                for m in methods}
+        verb, rule = (("seen", "by at least one camera") if criterion == 1 else
+                      ("detected", f"with {criterion} px along their longest visible extent"))
+        path = out_dir / name
+        curves_figure(views, seen, path, f"targets {verb} {rule}",
+                      f"Hidden targets {verb} ({len(results)} forests, mean and min-max)",
+                      total=n_targets)
+        written.append(path)
     path = out_dir / "target_pixels.png"
     curves_figure(views, pixels, path, "target pixels (sum over cameras and targets)",
                   f"Target pixels ({len(results)} forests, mean and min-max)")
