@@ -229,11 +229,11 @@ def test_table_grid_reaches_the_planner_and_the_fingerprint(inputs, tmp_path):
 
     options = PlanOptions()
     assert options.planner_config().table_grid is None  # the planner chooses
-    # The fingerprint holds the grid the search uses, and only where it is not 16 (as before
-    # the grid could change), so that a 16-bin checkpoint is never continued with 32.
-    assert "table_grid" not in options.fingerprint_options(16)
-    assert "table_grid" not in options.fingerprint_options(None)  # --exact: no table
-    assert options.fingerprint_options(32)["table_grid"] == 32
+    # The fingerprint holds the grid the search uses, so that a 16-bin checkpoint is never
+    # continued with 32, and giving the grid the planner chooses is the same plan.
+    assert options.fingerprint_options(16)["table_grid"] == 16
+    assert options.fingerprint_options(None)["table_grid"] is None  # --exact: no table
+    assert PlanOptions(table_grid=32).fingerprint_options(32) == options.fingerprint_options(32)
     assert PlanOptions(table_grid=32).planner_config().table_grid == 32
     mesh, cams = inputs
     out = tmp_path / "out"

@@ -7,14 +7,20 @@ with the same inputs and options (a fingerprint of the input files' bytes and th
 goes on after the last finished step. The checkpoint holds what the outputs cannot: the state
 of the random generator after that step, so the resumed run draws what the uninterrupted run
 would have drawn and ends with the same plan.
+
+The options count through :func:`options_record`: every field of a run's options tree (nested
+dataclasses), but those the run declares never change its result (threads, where the outputs
+go). A checkpoint records the format it was written in (:data:`FORMAT_VERSION`); one of an
+older format, whose fingerprint was computed otherwise, is refused rather than read.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +29,9 @@ from nbvplan.errors import InputError
 from nbvplan.io.atomic import write_text_atomic
 
 CHECKPOINT_NAME = "checkpoint.json"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""2: the options fingerprinted as their whole tree (:func:`options_record`); 1: a hand-kept
+list of keys, which left out some of the search's settings."""
 _READ_CHUNK = 1 << 20
 
 
@@ -58,6 +66,46 @@ def input_fingerprint(command: str, inputs: Sequence[str | os.PathLike],
     return digest.hexdigest()
 
 
+def options_record(options: object, ignored: Collection[str] = ()) -> object:
+    """``options`` as JSON types for :func:`input_fingerprint`: a dataclass as an object of
+    its fields (nested dataclasses the same way), tuples as lists, paths as text.
+    ``ignored``: the dotted paths of the fields left out (``"n_threads"``,
+    ``"ground_cells.cell_m"``), those that never change the result."""
+    return _record(options, frozenset(ignored), "")
+
+
+def options_fields(options: object, ignored: Collection[str] = ()) -> list[str]:
+    """The dotted paths of the leaf fields of a dataclass tree (nested dataclasses opened),
+    less ``ignored``: what :func:`options_record` holds."""
+    paths = []
+    for item in dataclasses.fields(options):
+        value = getattr(options, item.name)
+        if item.name in ignored:
+            continue
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+            inner = {p.removeprefix(item.name + ".") for p in ignored
+                     if p.startswith(item.name + ".")}
+            paths += [f"{item.name}.{p}" for p in options_fields(value, inner)]
+        else:
+            paths.append(item.name)
+    return paths
+
+
+def _record(value: object, ignored: frozenset[str], prefix: str) -> object:
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {item.name: _record(getattr(value, item.name), ignored, f"{prefix}{item.name}.")
+                for item in dataclasses.fields(value) if prefix + item.name not in ignored}
+    if isinstance(value, tuple | list):
+        return [_record(v, ignored, prefix) for v in value]
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    if isinstance(value, np.generic):
+        return value.item()
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    raise TypeError(f"{prefix.rstrip('.')}: {type(value).__name__} is not an option value")
+
+
 def write_checkpoint(out_dir: str | os.PathLike, command: str, fingerprint: str,
                      state: Mapping[str, object], complete: bool) -> None:
     """Write ``checkpoint.json`` atomically: the command, the fingerprint, ``complete`` and
@@ -89,7 +137,15 @@ def read_checkpoint(out_dir: str | os.PathLike, command: str, fingerprint: str) 
         payload = json.loads(text)
     except json.JSONDecodeError as exc:
         raise InputError(source, "", f"not a checkpoint (invalid JSON: {exc.msg})") from None
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT_VERSION:
+    if not isinstance(payload, dict):
+        raise InputError(source, "", "not a checkpoint (not a JSON object)")
+    version = payload.get("format")
+    if isinstance(version, int) and not isinstance(version, bool) and version < FORMAT_VERSION:
+        raise InputError(source, "format", f"a checkpoint of format {version}, from an older "
+                         f"nbvplan (this one reads format {FORMAT_VERSION}): its options "
+                         "cannot be checked, so it is not continued; start over without "
+                         "resuming")
+    if version != FORMAT_VERSION:
         raise InputError(source, "format", f"not a version-{FORMAT_VERSION} checkpoint")
     if payload.get("command") != command:
         raise InputError(source, "command", f"made by 'nbvplan {payload.get('command')}', "

@@ -72,9 +72,6 @@ class SceneModel:
         """The ground's file, when it is one."""
         return None if self.ground in ("none", "auto") else Path(self.ground)
 
-    def fingerprint_options(self) -> dict:
-        return {"ground": self.ground, "canopy": self.canopy}
-
 
 def read_ground(model: SceneModel, scene: Scene, mesh_path: Path,
                 frame: MeshFrame | None = None) -> GroundModel | None:
@@ -274,13 +271,6 @@ class SearchAreaOptions:
     def input_files(self) -> list[Path]:
         """The file the area is read from (its bytes go into the resume fingerprint)."""
         return [self.path] if self.path is not None else []
-
-    def fingerprint_options(self) -> dict:
-        """The area as JSON types, only where given, so that the checkpoints of runs from
-        before the option still resume; a file counts by its bytes (:meth:`input_files`)."""
-        if self.box_m is not None:
-            return {"search_area": list(self.box_m)}
-        return {} if self.path is None else {"search_area": "file"}
 
     def geometry(self, frame: MeshFrame | None):
         """The area as a shapely Polygon or MultiPolygon in the mesh frame's (x, y), metres

@@ -24,7 +24,7 @@ from nbvplan.errors import InputError
 from nbvplan.fitness import FITNESS_KINDS
 from nbvplan.io.atomic import ensure_writable_dir
 from nbvplan.io.cameras import CameraFile, CameraRecord, write_camera_file
-from nbvplan.io.checkpoint import input_fingerprint
+from nbvplan.io.checkpoint import input_fingerprint, options_record
 from nbvplan.io.plan_file import plan_camera_file
 from nbvplan.optimize import EvolutionConfig, GenerationStats, SearchBounds
 from nbvplan.planner import PlannerConfig, default_bounds, plan_views
@@ -46,7 +46,6 @@ from nbvplan.runs.inputs import (
 )
 from nbvplan.runs.prior import PriorOptions
 from nbvplan.runs.resume import PLAN_NAME, PlanProgress, free_view_names, resume_views
-from nbvplan.visibility import DEFAULT_TABLE_GRID
 
 MAX_MARGIN_M = 1e4
 """Largest margin around the mesh footprint, metres."""
@@ -180,36 +179,18 @@ class PlanOptions:
         return None if self.robust is None else (*self.robust, self.robust_copies)
 
     def fingerprint_options(self, table_grid: int | None = None) -> dict:
-        """The options that change the plan, as JSON types (threads do not). ``table_grid``:
-        the grid the search uses (:meth:`PlannerConfig.search_table_grid`), recorded only
-        where it is not 16, so that the checkpoints of runs from before the grid could change
-        still resume, and one made with 16 bins below the canopy is not continued with 32."""
-        return {"views": self.views, "fitness": self.fitness, "area": self.area_m,
-                "margin": self.margin_m, "z_range": self.z_range_m,
-                "agl_range": self.agl_range_m, "clearance": self.clearance_m,
-                "max_agl": self.max_agl_m,
-                # Always: a checkpoint from before views kept to the known space is refused.
-                "known_space": {"unknown_clearance": self.unknown_clearance_m},
-                **({} if self.column_clearance_m is None
-                   else {"column_clearance": self.column_clearance_m}),
-                "pitch_range": self.pitch_range_deg,
-                "population": self.evolution.population,
-                "generations": self.evolution.generations, "roi": self.roi,
-                "exact": self.exact, "search_vertices": self.search_vertices, "seed": self.seed,
-                "camera": self.camera, **max_gsd_fingerprint(self.max_gsd_cm),
-                **({} if table_grid in (None, DEFAULT_TABLE_GRID)
-                   else {"table_grid": table_grid}),
-                # Only where set: plans made before --robust existed still resume.
-                **({} if self.robust is None else {"robust": list(self.robust_record())}),
-                **self.model.fingerprint_options(),
-                **self.prior.fingerprint_options(self.ground_cells.p_view),
-                **self.search_area.fingerprint_options()}
+        """The options as the resume fingerprint holds them (:func:`options_record`): every
+        field but :data:`NOT_IN_FINGERPRINT`, with ``table_grid`` the grid the search uses
+        (:meth:`PlannerConfig.search_table_grid`; None: exact), so that a grid given as the
+        one the planner would choose is the same plan."""
+        return options_record(dataclasses.replace(self, table_grid=table_grid),
+                              NOT_IN_FINGERPRINT)
 
 
-def max_gsd_fingerprint(max_gsd_cm: float | None) -> dict:
-    """The resolution rule's fingerprint entry: none when off, so that the checkpoints of runs
-    from before the rule existed still resume."""
-    return {} if max_gsd_cm is None else {"max_gsd_cm": float(max_gsd_cm)}
+NOT_IN_FINGERPRINT = frozenset({"n_threads", "segments", "ground_cells.cell_m"})
+"""The fields of :class:`PlanOptions` (and :class:`~nbvplan.runs.select.SelectOptions`) that
+never change the plan, left out of the resume fingerprint: threads, and the segment table
+written beside the plan (its segments and cells). Every other field counts."""
 
 
 class PlanListener:
@@ -276,12 +257,13 @@ def run_plan(mesh: Path, cameras: CameraSource, options: PlanOptions, out: Path,
                             unknown_clearance_m=options.unknown_clearance_m,
                             column_clearance_m=options.column_clearance_m,
                             search_area=area)
-    # After the pose box: the fingerprint holds the grid the search will use in it.
+    # After the pose box: the fingerprint holds the grid the search uses in it.
     config = options.planner_config()
     table_grid = config.search_table_grid(inputs.scene, bounds)
     fingerprint = input_fingerprint("plan", input_files(mesh, cameras, options.model,
                                                         options.prior, options.search_area), {
-        **options.fingerprint_options(table_grid), **source_fingerprint_options(cameras)})
+        "options": options.fingerprint_options(table_grid),
+        "source": source_fingerprint_options(cameras)})
     out_dir = ensure_writable_dir(out)
     first_step = 1 + max((r.step or 0 for r in placed if r.role == "planned"), default=0)
     names = free_view_names({r.camera.name for r in camera_file.cameras}, first_step,

@@ -68,7 +68,8 @@ class PriorOptions:
         return Path(self.prior) if self.prior is not None and not self.is_ipp else None
 
     def input_files(self) -> list[Path]:
-        """The files the prior reads (their bytes go into the resume fingerprint)."""
+        """The files the prior reads (their bytes go into the resume fingerprint, as the
+        options do)."""
         return [self.raster] if self.raster is not None else []
 
     def planner_discount(self, p_view: float) -> PriorDiscount:
@@ -78,17 +79,6 @@ class PriorOptions:
     def _discount_record(self, p_view: float) -> dict:
         return ({"discount": "detection", "p_view": float(p_view)}
                 if self.discount == "detection" else {"discount": self.discount})
-
-    def fingerprint_options(self, p_view: float) -> dict:
-        """The prior as JSON types (a raster counts by its bytes, see :meth:`input_files`),
-        with its discount (``p_view`` only where the discount uses it)."""
-        if self.prior is None:
-            return {}
-        discount = {f"prior_{k}": v for k, v in self._discount_record(p_view).items()}
-        if self.is_ipp:
-            return {"prior": list(parse_ipp(self.prior)),
-                    "prior_rings": list(self.prior_rings_m), **discount}
-        return {"prior": "raster", **discount}
 
     def record(self, p_view: float) -> dict | None:
         """What plan.json says about the prior (an extra key of each planned view)."""

@@ -21,7 +21,7 @@ from nbvplan.coverage import view_counts
 from nbvplan.errors import InputError
 from nbvplan.fitness import FITNESS_KINDS
 from nbvplan.io.atomic import ensure_writable_dir
-from nbvplan.io.checkpoint import input_fingerprint
+from nbvplan.io.checkpoint import input_fingerprint, options_record
 from nbvplan.io.mesh import write_ply
 from nbvplan.io.plan_file import write_ranking_csv
 from nbvplan.planner import PlannerConfig, select_views
@@ -44,9 +44,9 @@ from nbvplan.runs.inputs import (
     read_camera_source,
 )
 from nbvplan.runs.plan import (
+    NOT_IN_FINGERPRINT,
     PlanListener,
     input_files,
-    max_gsd_fingerprint,
     source_fingerprint_options,
     write_plan_outputs,
 )
@@ -139,11 +139,8 @@ def run_select(mesh: Path, cameras: CameraSource, candidates: CameraSource,
     fingerprint = input_fingerprint(
         "select", [*input_files(mesh, cameras, options.model, options.prior,
                                options.search_area), candidates.path], {
-            "views": options.views, "fitness": options.fitness, "roi": options.roi,
-            **max_gsd_fingerprint(options.max_gsd_cm), **options.model.fingerprint_options(),
-            **options.prior.fingerprint_options(options.ground_cells.p_view),
-            **options.search_area.fingerprint_options(),
-            **source_fingerprint_options(cameras)})
+            "options": options_record(options, NOT_IN_FINGERPRINT),
+            "source": source_fingerprint_options(cameras)})
     done: list[PlannedView] = []
     if resume:
         index_of = {camera.name: i for i, camera in enumerate(pool)}

@@ -1,0 +1,210 @@
+"""The resume fingerprint is the options tree: each field of ``PlanOptions`` changed in turn
+changes plan.json exactly where the fingerprint holds the field, and resume refuses exactly
+those changes. Runs are called directly (no command line), 2 views on the toy forest."""
+
+import dataclasses
+import json
+import shutil
+
+import numpy as np
+import pytest
+from conftest import combine, grid_plane, write_toy_inputs
+
+from nbvplan.errors import InputError
+from nbvplan.io.checkpoint import CHECKPOINT_NAME, options_fields
+from nbvplan.io.frames import GeoOrigin, MeshFrame
+from nbvplan.optimize import EvolutionConfig
+from nbvplan.planning_scene import CanopyModel
+from nbvplan.runs.coverage import GroundOptions
+from nbvplan.runs.inputs import CameraSource, SceneModel, SearchAreaOptions
+from nbvplan.runs.plan import NOT_IN_FINGERPRINT, PlanOptions, run_plan
+from nbvplan.runs.prior import PriorOptions
+from nbvplan.scene import FaceLabel
+
+ORIGIN = GeoOrigin(47.37, 8.54, 410.0)
+ENU = MeshFrame.enu(ORIGIN)
+
+
+def ipp(x, y):
+    """``ipp:LAT,LON`` of a point of the mesh frame."""
+    lat, lon, _ = ENU.geodetic_from_local(np.array([[x, y, 0.0]]))
+    return f"ipp:{lat[0]:.8f},{lon[0]:.8f}"
+
+
+def polygon_file(path, x0, y0, x1, y1):
+    """A GeoJSON polygon of a mesh-frame rectangle."""
+    corners = np.array([[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0], [x0, y0, 0]], float)
+    lat, lon, _ = ENU.geodetic_from_local(corners)
+    ring = [[float(a), float(b)] for a, b in zip(lon, lat, strict=True)]
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": [
+        {"type": "Feature", "properties": {"name": "area"},
+         "geometry": {"type": "Polygon", "coordinates": [ring]}}]}))
+    return path
+
+
+def write_tents(path):
+    """The toy forest's ground with crowns of four 70 degree faces (the box crowns' walls are
+    vertical, dropped by any wall slope): where the slab's wall slope counts."""
+    from nbvplan.io.mesh import write_ply
+
+    parts = [(*grid_plane(0, 0, 20, 20, 1.0), FaceLabel.GROUND)]
+    for cx, cy in ((5, 5), (15, 5), (5, 15), (14, 14)):
+        top = 2.0 + 1.5 * np.tan(np.radians(70.0))
+        vertices = np.array([[cx - 1.5, cy - 1.5, 2], [cx + 1.5, cy - 1.5, 2],
+                             [cx + 1.5, cy + 1.5, 2], [cx - 1.5, cy + 1.5, 2], [cx, cy, top]])
+        faces = np.array([[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4], [0, 2, 1], [0, 3, 2]])
+        parts.append((vertices, faces, FaceLabel.FOLIAGE))
+    vertices, faces, labels = combine(*parts)
+    write_ply(path, vertices, faces, face_labels=labels)
+    return path
+
+
+# With a prior weighted by detection, so that the prior's fields and p_view count.
+BASE = PlanOptions(views=2, evolution=EvolutionConfig(population=6, generations=2),
+                   prior=PriorOptions(prior=ipp(10, 10), prior_rings_m=(3.0, 6.0, 9.0, 15.0)))
+SLAB = SceneModel(ground="auto", canopy="slab")
+
+
+def change(path: str, value, files):
+    """``BASE`` with the field at the dotted ``path`` set to ``value`` (a callable: of the
+    test's file folder)."""
+    value = value(files) if callable(value) else value
+
+    def replace(tree, names):
+        head, *rest = names
+        inner = value if not rest else replace(getattr(tree, head), rest)
+        return dataclasses.replace(tree, **{head: inner})
+
+    return lambda base: replace(base, path.split("."))
+
+
+# Each field: (the context both runs share, beyond BASE; the changed value).
+VARIANTS = {
+    "views": (None, 1),
+    "fitness": (None, "geometry"),
+    "area_m": (None, (2.0, 2.0, 18.0, 18.0)),
+    "margin_m": (None, 4.0),
+    "search_area.box_m": (None, (0.0, 0.0, 12.0, 20.0)),
+    "search_area.path": (None, lambda files: polygon_file(files / "area.geojson", 0, 0, 12, 20)),
+    "z_range_m": (None, (6.0, 14.0)),
+    "agl_range_m": (None, (6.0, 16.0)),
+    "clearance_m": (None, 3.0),
+    "max_agl_m": (None, 14.0),
+    "unknown_clearance_m": (None, 2.0),
+    "column_clearance_m": (None, 1.0),
+    "pitch_range_deg": (None, (-90.0, -50.0)),
+    "roi": (None, "ground"),
+    "model.ground": (None, "auto"),
+    "model.canopy": ({"model.ground": "auto"}, "slab"),
+    "model.canopy_model.wall_slope_deg": ({"model": SLAB, "mesh": "tents"}, 80.0),
+    "model.canopy_model.crown_base_fraction": ({"model": SLAB}, 0.9),
+    "model.canopy_model.min_canopy_m": ({"model": SLAB}, 5.0),
+    "evolution.population": (None, 5),
+    "evolution.generations": (None, 3),
+    "evolution.tournament_size": (None, 2),
+    "evolution.crossover_prob": (None, 0.3),
+    "evolution.mutation_prob": (None, 0.7),
+    "evolution.mutation_gene_prob": (None, 0.4),
+    "evolution.mutation_sigma_fraction": (None, 0.2),
+    "exact": (None, True),
+    "search_vertices": (None, 50),
+    "table_grid": (None, 8),
+    "robust": (None, (1.0, 2.0)),
+    "robust_copies": ({"robust": (1.0, 2.0)}, 3),
+    "camera": (None, "m30t-thermal"),
+    "max_gsd_cm": (None, 11.0),
+    "n_threads": (None, 1),
+    "seed": (None, 1),
+    "segments": (None, lambda files: polygon_file(files / "segments.geojson", 0, 0, 20, 20)),
+    "ground_cells.cell_m": (None, 1.0),
+    "ground_cells.p_view": (None, 0.9),
+    "prior.prior": (None, ipp(4, 16)),
+    "prior.prior_rings_m": (None, (1.0, 2.0, 4.0, 8.0)),
+    "prior.discount": (None, "alpha"),
+}
+
+
+def test_every_field_of_the_tree_has_a_variant():
+    assert sorted(VARIANTS) == sorted(options_fields(BASE))
+    assert NOT_IN_FINGERPRINT <= set(VARIANTS)
+
+
+@pytest.fixture(scope="module")
+def inputs(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("toy")
+    mesh, cams = write_toy_inputs(folder)
+    write_tents(folder / "tents.ply")
+    return mesh, CameraSource(cams, origin=ORIGIN), folder
+
+
+@pytest.fixture(scope="module")
+def base_runs(inputs):
+    """The plan folder of ``BASE`` in each context, made once."""
+    mesh, source, folder = inputs
+    runs = {}
+
+    def base_run(context):
+        key = json.dumps(context, sort_keys=True, default=repr)
+        if key not in runs:
+            options, scene = BASE, mesh
+            for path, value in (context or {}).items():
+                if path == "mesh":  # not a field: the mesh of both runs
+                    scene = folder / f"{value}.ply"
+                    continue
+                options = change(path, value, folder)(options)
+            out = folder / f"base_{len(runs)}"
+            run_plan(scene, source, options, out)
+            runs[key] = (options, out, scene)
+        return runs[key]
+
+    return base_run
+
+
+@pytest.mark.parametrize("path", sorted(VARIANTS))
+def test_a_changed_field_changes_the_plan_and_is_refused_exactly_when_fingerprinted(
+        path, inputs, base_runs, tmp_path):
+    mesh, source, folder = inputs
+    context, value = VARIANTS[path]
+    base, base_out, mesh = base_runs(context)
+    options = change(path, value, folder)(base)
+    assert options != base
+    out = tmp_path / "variant"
+    run_plan(mesh, source, options, out)
+    fingerprinted = path not in NOT_IN_FINGERPRINT
+    plan_changed = (out / "plan.json").read_bytes() != (base_out / "plan.json").read_bytes()
+    assert plan_changed == fingerprinted, f"{path}: plan.json changed: {plan_changed}"
+    # The variant resumed in the base's folder: refused exactly when fingerprinted.
+    resumed = tmp_path / "resumed"
+    shutil.copytree(base_out, resumed)
+    if fingerprinted:
+        with pytest.raises(InputError) as error:
+            run_plan(mesh, source, options, resumed, resume=True)
+        assert error.value.field == "fingerprint"
+    else:
+        run_plan(mesh, source, options, resumed, resume=True)
+        assert (resumed / "plan.json").read_bytes() == (base_out / "plan.json").read_bytes()
+
+
+def test_a_checkpoint_of_the_older_format_is_refused_with_one_line(inputs, base_runs, tmp_path):
+    mesh, source, _ = inputs
+    options, base_out, mesh = base_runs(None)
+    old = tmp_path / "old"
+    shutil.copytree(base_out, old)
+    checkpoint = json.loads((old / CHECKPOINT_NAME).read_text())
+    (old / CHECKPOINT_NAME).write_text(json.dumps({**checkpoint, "format": 1}))
+    with pytest.raises(InputError) as error:
+        run_plan(mesh, source, options, old, resume=True)
+    assert error.value.field == "format"
+    assert "format 1" in str(error.value) and "\n" not in str(error.value)
+    # The base itself resumes (its checkpoint is complete: nothing is planned again).
+    run_plan(mesh, source, options, base_out, resume=True)
+
+
+def test_the_fingerprint_is_every_field_but_the_declared_ones():
+    record = BASE.fingerprint_options(16)
+    assert "n_threads" not in record and "segments" not in record
+    assert "cell_m" not in record["ground_cells"]
+    assert set(record["evolution"]) == {f.name for f in dataclasses.fields(EvolutionConfig)}
+    assert record["model"]["canopy_model"] == dataclasses.asdict(CanopyModel())
+    assert record["ground_cells"] == {"p_view": GroundOptions().p_view}
+    assert record["search_area"] == dataclasses.asdict(SearchAreaOptions())
