@@ -14,7 +14,7 @@ import functools
 import inspect
 import math
 import warnings
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
@@ -53,16 +53,34 @@ def option_name(field: str, renames: Mapping[str, str] | None = None) -> str:
     return "--" + name.replace("_", "-")
 
 
+RUN_FIELDS = frozenset({"out", "resume", "segments", "cell_m", "ground", "search_area",
+                        "prior", "home_m", "max_flight_time_s", "separation_m", "altitude",
+                        "fmt"})
+"""The fields of the runs' options and arguments that their errors name (a run never names an
+option): :func:`option_errors` reports them as the options that set them."""
+FILE_FIELDS = frozenset({"out", "resume", "segments", "cell_m", "search_area"})
+"""Of those, the ones an error that names a file names too: which option the file (or folder)
+came from, or which option's value did not suit it."""
+
+
 @contextlib.contextmanager
-def option_errors(renames: Mapping[str, str] | None = None):
-    """Inside, an InputError about a configuration field (no file named) is raised again
-    against the option that sets it, so the one line names what the user typed."""
+def option_errors(renames: Mapping[str, str] | None = None,
+                  fields: Collection[str] | None = None, also: Collection[str] = ()):
+    """Inside, an InputError about a configuration field is raised again against the option
+    that sets it, so the one line names what the user typed: one that names no file becomes
+    the option's (only for ``fields``, where given: around a run, whose core may name fields
+    no option sets); one that names a file keeps it, its field (of :data:`FILE_FIELDS` or
+    ``also``, alone or before a space: ``search_area features[0]``) named as the option."""
     try:
         yield
     except InputError as error:
-        if error.source:
-            raise
-        raise InputError(option_name(error.field, renames), "", error.message) from None
+        head, _, rest = error.field.partition(" ")
+        if not error.source and (fields is None or head in fields):
+            raise InputError(option_name(error.field, renames), "", error.message) from None
+        if error.source and (head in FILE_FIELDS or head in also):
+            raise InputError(error.source, f"{option_name(head, renames)} {rest}".strip(),
+                             error.message) from None
+        raise
 
 
 def handles_input_errors(command: Callable) -> Callable:

@@ -17,6 +17,7 @@ from nbvplan.cli.app import app
 from nbvplan.cli.common import (
     FRAME_OPTION_NAMES,
     MESH_HELP,
+    RUN_FIELDS,
     CrsOption,
     OffsetOption,
     console,
@@ -143,7 +144,8 @@ def export(
             text = escape(f"{finding.view}: {finding.problem} -> {finding.action}")
             console.print(f"[{style}]safety:[/] {text}", highlight=False, soft_wrap=True)
 
-    run = run_export(plan, out, options, mesh, on_route)
+    with option_errors(EXPORT_OPTION_NAMES, RUN_FIELDS):
+        run = run_export(plan, out, options, mesh, on_route)
     if run.ignored_origin:
         console.print(escape(f"note: the plan records its frame ({run.frame.describe()}); "
                              "--origin/--crs is ignored"), highlight=False, soft_wrap=True)

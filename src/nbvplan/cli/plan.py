@@ -19,6 +19,7 @@ from nbvplan import altitude, known_space
 from nbvplan.checks import check_integer
 from nbvplan.cli.app import app
 from nbvplan.cli.common import (
+    RUN_FIELDS,
     CameraModelOption,
     Canopy,
     CanopyOption,
@@ -209,7 +210,8 @@ def plan(
             prior=prior_options(prior, prior_rings, prior_discount),
             robust=parse_numbers(robust, 2, "--robust"), robust_copies=robust_copies)
     source = camera_source(cameras, camera_model, origin, crs, offset, camera)
-    with LazyProgress() as progress, warnings_as_lines():
+    with LazyProgress() as progress, warnings_as_lines(), option_errors(PLAN_OPTION_NAMES,
+                                                                         RUN_FIELDS):
         run = run_plan(mesh, source, options, out, resume,
                        _ProgressListener(progress, generations))
     result = run.plan
@@ -285,7 +287,8 @@ def select(
                                 prior=prior_options(prior, prior_rings, prior_discount))
     placed = camera_source(cameras, camera_model, origin, crs, offset, camera)
     pool = camera_source(candidates, camera_model, origin, crs, offset, camera)
-    with LazyProgress() as progress, warnings_as_lines():
+    with LazyProgress() as progress, warnings_as_lines(), option_errors(PLAN_OPTION_NAMES,
+                                                                         RUN_FIELDS):
         run = run_select(mesh, placed, pool, options, out, resume,
                          _ProgressListener(progress, None))
     if run.n_left_out:
@@ -342,7 +345,7 @@ def coverage(
                                   n_threads=threads, max_gsd_cm=max_gsd,
                                   search_area=search_area_options(search_area))
     source = camera_source(cameras, camera_model, origin, crs, offset)
-    with warnings_as_lines():
+    with warnings_as_lines(), option_errors(PLAN_OPTION_NAMES, RUN_FIELDS):
         run = run_coverage(mesh, source, out, options, segments)
     inside = " in the search area" if run.in_search_area else ""
     table = Table(title=f"coverage of {run.n_vertices} vertices{inside} by {run.n_cameras} "

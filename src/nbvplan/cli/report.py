@@ -50,7 +50,7 @@ def report(
     from nbvplan.runs.report import run_report
 
     home_m = parse_numbers(home, 2 if home and home.count(",") == 1 else 3, "--home")
-    with LazyProgress() as progress, option_errors(REPORT_OPTION_NAMES):
+    with LazyProgress() as progress, option_errors(REPORT_OPTION_NAMES, also=("mesh",)):
         def on_task(name: str, total: int):
             task = progress.add_task(name, total=total)
             return lambda n: progress.update(task, advance=n)

@@ -169,7 +169,7 @@ def forest(
         check_integer("seed", seed, 0)
         if camera != "default":
             camera_preset(camera)
-        out_dir = ensure_writable_dir(out)
+        out_dir = ensure_writable_dir(out, "--out")
         generated = generate_forest(config, np.random.default_rng(seed))
         intrinsics = (default_intrinsics() if camera == "default"
                       else camera_preset(camera).intrinsics())
@@ -246,7 +246,7 @@ def render_views(
     elif any(r.role == "planned" for r in records):
         records = [r for r in records if r.role == "planned"]
     scene = load_scene_with_targets(mesh, targets)
-    out_dir = ensure_writable_dir(out)
+    out_dir = ensure_writable_dir(out, "--out")
     used_stems: set[str] = set()
     with progress_bars() as progress:
         task = progress.add_task("renders", total=len(records), info="")

@@ -11,26 +11,27 @@ from pathlib import Path
 from nbvplan.errors import InputError
 
 
-def ensure_writable_dir(directory: str | os.PathLike, option: str = "--out") -> Path:
+def ensure_writable_dir(directory: str | os.PathLike, field: str = "out") -> Path:
     """Create ``directory`` (and parents) if needed and check that files can be written there.
 
     Raises
     ------
     InputError
-        Naming the directory and ``option`` when it cannot be created or written to.
+        Naming the directory and ``field`` (the argument that gave it) when it cannot be
+        created or written to.
     """
     path = Path(directory)
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise InputError(str(path), option, f"cannot create the folder ({exc.strerror})") from None
+        raise InputError(str(path), field, f"cannot create the folder ({exc.strerror})") from None
     if not path.is_dir():
-        raise InputError(str(path), option, "exists and is not a folder")
+        raise InputError(str(path), field, "exists and is not a folder")
     try:
         with tempfile.NamedTemporaryFile(dir=path, prefix=".nbvplan-probe-"):
             pass
     except OSError as exc:
-        raise InputError(str(path), option,
+        raise InputError(str(path), field,
                          f"cannot write into the folder ({exc.strerror})") from None
     return path
 

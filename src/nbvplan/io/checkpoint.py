@@ -129,7 +129,7 @@ def read_checkpoint(out_dir: str | os.PathLike, command: str, fingerprint: str) 
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise InputError(source, "--resume", "no checkpoint in this folder; run without "
+        raise InputError(source, "resume", "no checkpoint in this folder; run without "
                          "--resume to start") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(source, "", f"cannot read the checkpoint ({exc})") from None

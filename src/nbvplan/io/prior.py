@@ -34,18 +34,19 @@ _NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 _IPP = re.compile(rf"^\s*({_NUMBER})\s*,\s*({_NUMBER})\s*$")
 
 
-def parse_ipp(text: str, source: str = "--prior") -> tuple[float, float]:
-    """``ipp:LAT,LON`` -> (lat_deg, lon_deg), WGS84, checked for range."""
+def parse_ipp(text: str, source: str = "", field: str = "prior") -> tuple[float, float]:
+    """``ipp:LAT,LON`` -> (lat_deg, lon_deg), WGS84, checked for range (InputError naming
+    ``source`` and ``field``)."""
     body = text[len(IPP_PREFIX):] if text.lower().startswith(IPP_PREFIX) else text
     match = _IPP.match(body)
     if match is None:
-        raise InputError(source, "", f"expected ipp:LAT,LON (WGS84 degrees) or a raster "
+        raise InputError(source, field, f"expected ipp:LAT,LON (WGS84 degrees) or a raster "
                          f"file, got {text!r}")
     lat, lon = float(match.group(1)), float(match.group(2))
     if not (math.isfinite(lat) and -90.0 <= lat <= 90.0):
-        raise InputError(source, "", f"latitude {lat:g} is outside [-90, 90]")
+        raise InputError(source, field, f"latitude {lat:g} is outside [-90, 90]")
     if not (math.isfinite(lon) and -180.0 <= lon <= 180.0):
-        raise InputError(source, "", f"longitude {lon:g} is outside [-180, 180]")
+        raise InputError(source, field, f"longitude {lon:g} is outside [-180, 180]")
     return lat, lon
 
 

@@ -149,7 +149,7 @@ def read_results_json(path: str | Path, config: StudyConfig) -> list[RunResult]:
     try:
         payload = json.loads(Path(path).read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise InputError(source, "--resume", "no results.json in this folder; run without "
+        raise InputError(source, "resume", "no results.json in this folder; run without "
                          "--resume to start") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputError(source, "", f"cannot read the study's results ({exc})") from None

@@ -209,8 +209,7 @@ def ground_coverage(scene: Scene, frame: MeshFrame, cell_m: float, source: str =
         xy[used] = frame.map_from_local(scene.vertices_m[used])
         grid = ground_grid(xy, scene.vertices_m[:, 2], faces, cell_m)
     except InputError as error:
-        field_name = "--cell" if error.field == "cell_m" else error.field
-        raise InputError(source, field_name, error.message) from None
+        raise InputError(source, error.field, error.message) from None
     if inside is not None:
         grid = grid.keeping(inside)
         if not grid.ground.any():
@@ -242,7 +241,7 @@ def area_colors(counts: np.ndarray, inside: np.ndarray | None,
 def check_segments_path(path: Path | None) -> None:
     """A segment file has a suffix we read (checked before anything is loaded)."""
     if path is not None and path.suffix.lower() not in SEGMENT_SUFFIXES:
-        raise InputError(str(path), "--segments", "search segments are read from .geojson or "
+        raise InputError(str(path), "segments", "search segments are read from .geojson or "
                          ".kml")
 
 
@@ -352,10 +351,10 @@ def run_coverage(mesh: Path, cameras: CameraSource, out: Path, options: Coverage
     by suffix, see the module docstring) and, with ``segments``, the segment table."""
     kind = OUTPUT_KINDS.get(out.suffix.lower())
     if kind is None:
-        raise InputError(str(out), "--out", "coverage is written as .ply (mesh), .tif "
+        raise InputError(str(out), "out", "coverage is written as .ply (mesh), .tif "
                          "(GeoTIFF of the ground) or .geojson/.kml (ground no camera sees)")
     if out.is_dir():
-        raise InputError(str(out), "--out", "is a folder; give a file name")
+        raise InputError(str(out), "out", "is a folder; give a file name")
     check_segments_path(segments)
     inputs = load_planning_inputs(mesh, cameras, options.model)
     scene, camera_file, frame = inputs.scene, inputs.camera_file, inputs.frame

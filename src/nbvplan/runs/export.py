@@ -205,14 +205,14 @@ def run_export(plan: Path, out: Path, options: ExportOptions, mesh: Path | None 
     """Fly the planned cameras of ``plan`` as a mission in ``out``; ``on_route(route)`` is
     called once the route is checked, before an unsafe one is refused."""
     if options.home_m is not None and len(options.home_m) == 2 and mesh is None:
-        raise InputError("--home", "", "X,Y alone takes Z from the mesh: give --mesh, or X,Y,Z")
+        raise InputError("", "home_m", "X,Y alone takes Z from the mesh: give --mesh, or X,Y,Z")
     if options.drones == 1:
         if out.is_dir():
-            raise InputError(str(out), "--out", "is a folder; give a file name")
+            raise InputError(str(out), "out", "is a folder; give a file name")
         ensure_writable_dir(out.parent)
     else:
         if out.exists() and not out.is_dir():
-            raise InputError(str(out), "--out", "with --drones above 1 the missions go into a "
+            raise InputError(str(out), "out", "with --drones above 1 the missions go into a "
                              "folder: give a folder")
         # The folder itself is made only once every mission is ready.
         ensure_writable_dir(out if out.is_dir() else _existing_parent(out))
@@ -263,7 +263,7 @@ def run_export(plan: Path, out: Path, options: ExportOptions, mesh: Path | None 
                               options.drones, flight, rng=np.random.default_rng(options.seed))
     except InputError as error:
         if error.field == "budget_s":
-            raise InputError("--battery-s", "", error.message) from None
+            raise InputError("", "max_flight_time_s", error.message) from None
         raise
     # One sortie: the solver's order or the planned one, whichever route is shorter once
     # checked (the solver's tour is usually shorter than 2-opt/Or-opt's, benchmarks/sorties.py).
@@ -280,7 +280,7 @@ def run_export(plan: Path, out: Path, options: ExportOptions, mesh: Path | None 
             routed, separation = _kept_apart(split, homes, _route, options, positions,
                                              ceilings)
         except InputError as error:
-            raise InputError("--separation", "", error.message) from None
+            raise InputError("", "separation_m", error.message) from None
     else:
         routed = [(list(sortie), _route(list(sortie))) for sortie in split.sorties]
     split_dropped = [] if options.drones == 1 else list(split.dropped)
@@ -289,7 +289,7 @@ def run_export(plan: Path, out: Path, options: ExportOptions, mesh: Path | None 
         if on_route is not None:
             on_route(route)
         if route.unresolved:
-            raise InputError("--home", "", "the flight is not safe (see above); nothing "
+            raise InputError("", "home_m", "the flight is not safe (see above); nothing "
                              "written")
         if route.order:
             sorties.append((number, order, route))
@@ -307,12 +307,12 @@ def run_export(plan: Path, out: Path, options: ExportOptions, mesh: Path | None 
                 mission.home_ellipsoidal_height_m()  # refused before anything is written
         except InputError as error:
             if error.field == "altitude":
-                raise InputError("--altitude", "", error.message) from None
+                raise InputError("", "altitude", error.message) from None
             if error.field in ("crs", "position"):
                 raise InputError(str(plan), "frame", error.message) from None
             if error.field != "route":
                 raise
-            raise InputError("--home", "", error.message) from None
+            raise InputError("", "home_m", error.message) from None
         missions.append(mission)
     contents = []
     for mission in missions:
@@ -320,7 +320,7 @@ def run_export(plan: Path, out: Path, options: ExportOptions, mesh: Path | None 
             check_mission_limits(mission, limits)
         except InputError as error:
             if error.field == "waypoints":
-                raise InputError("--format", "", error.message) from None
+                raise InputError("", "fmt", error.message) from None
             raise InputError(str(plan), error.field, error.message) from None
         contents.append(render_mission(mission, options.fmt, options.autopilot,
                                        options.drone_model, options.photo_command, limits))
@@ -522,26 +522,26 @@ def takeoff_point(home: tuple[float, ...] | None, scene: Scene | None,
     Raises
     ------
     InputError
-        ``--home``: no take-off point can be told.
+        ``home_m``: no take-off point can be told.
     """
     if home is not None and len(home) == 3:
         return np.array(home, dtype=np.float64), None
     if home is not None:
         surfaces = surface_heights_m(scene, home)
         if not len(surfaces):
-            raise InputError("--home", "", f"({home[0]:g}, {home[1]:g}) is outside the mesh: "
+            raise InputError("", "home_m", f"({home[0]:g}, {home[1]:g}) is outside the mesh: "
                              "give a take-off point on it")
         point = np.array([home[0], home[1], _mm(surfaces[-1])])
         return point, (f"the mesh's lowest surface at --home {home[0]:g},{home[1]:g}")
     initial = [r for r in records if r.role == "initial"]
     if scene is not None:
         if not initial:
-            raise InputError("--home", "", "missing, and the plan has no initial camera to take "
+            raise InputError("", "home_m", "missing, and the plan has no initial camera to take "
                              "off below: give --home X,Y,Z (or X,Y) on the mesh")
         camera = initial[0].camera
         surfaces = surface_heights_m(scene, camera.position_m[:2])
         if not len(surfaces):
-            raise InputError("--home", "", f"missing, and the first initial camera "
+            raise InputError("", "home_m", f"missing, and the first initial camera "
                              f"{camera.name} is outside the mesh: give --home X,Y,Z on the mesh")
         point = np.array([*camera.position_m[:2], _mm(surfaces[-1])])
         return point, (f"the mesh's lowest surface below the first initial camera "
@@ -554,7 +554,7 @@ def takeoff_point(home: tuple[float, ...] | None, scene: Scene | None,
             point = np.array([*camera.position_m[:2], camera.position_m[2] - float(above)])
             return point, (f"below the first initial camera with a height above take-off, "
                            f"{camera.name} ({float(above):g} m above it)")
-    raise InputError("--home", "", "missing: every height of the mission counts from the "
+    raise InputError("", "home_m", "missing: every height of the mission counts from the "
                      "take-off point, and the local frame's z = 0 need not be the ground; give "
                      "--home X,Y,Z, or --mesh to take off from the ground below the first "
                      "initial camera")

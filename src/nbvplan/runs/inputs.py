@@ -73,6 +73,13 @@ class SceneModel:
         return None if self.ground in ("none", "auto") else Path(self.ground)
 
 
+def _check_ground_file(path: Path | None) -> None:
+    """A ground file that is not there is the ground field's error (not the file's)."""
+    if path is not None and not path.is_file():
+        raise InputError("", "ground", f"{path}: no such file (give none, auto, a DTM "
+                         "GeoTIFF or a ground mesh)")
+
+
 def read_ground(model: SceneModel, scene: Scene, mesh_path: Path,
                 frame: MeshFrame | None = None) -> GroundModel | None:
     """The ground model ``model`` asks for, in the mesh's frame.
@@ -87,9 +94,7 @@ def read_ground(model: SceneModel, scene: Scene, mesh_path: Path,
     if model.ground == "auto":
         return estimate_ground(scene.vertices_m, scene.faces)
     path = model.ground_file
-    if not path.is_file():
-        raise InputError(str(path), "--ground", "no such file (give none, auto, a DTM "
-                         "GeoTIFF or a ground mesh)")
+    _check_ground_file(path)
     if path.suffix.lower() in RASTER_SUFFIXES:
         frame = frame if frame is not None else mesh_georeference(mesh_path)
         if frame is None or frame.is_enu:
@@ -220,6 +225,7 @@ def load_planning_inputs(mesh: Path, cameras: CameraSource,
     camera_file = read_camera_source(cameras, frame=mesh_frame(mesh, cameras))
     frame = camera_file.frame
     scene = load_scene(mesh)
+    _check_ground_file(model.ground_file)
     try:
         ground = read_ground(model, scene, mesh, frame)
         if ground is None:
@@ -229,9 +235,11 @@ def load_planning_inputs(mesh: Path, cameras: CameraSource,
     except InputError as error:
         if error.source:
             raise
-        # The ground model and the planning scene made with it come from --ground.
-        source = str(model.ground_file) if model.ground_file else f"--ground {model.ground}"
-        raise InputError(source, error.field, error.message) from None
+        # The ground model and the planning scene made with it come from the ground field.
+        if model.ground_file:
+            raise InputError(str(model.ground_file), error.field, error.message) from None
+        where = f"{error.field}: " if error.field else ""
+        raise InputError("", "ground", f"({model.ground}) {where}{error.message}") from None
     return PlanningInputs(planning.scene, camera_file, frame, planning, ground)
 
 
@@ -260,13 +268,13 @@ class SearchAreaOptions:
         if self.path is not None:
             object.__setattr__(self, "path", Path(self.path))
             if self.path.suffix.lower() not in SEGMENT_SUFFIXES:
-                raise InputError(str(self.path), "--search-area", "a search area is X0,Y0,X1,Y1 "
+                raise InputError(str(self.path), "search_area", "a search area is X0,Y0,X1,Y1 "
                                  "(metres, the mesh frame) or a .geojson or .kml file")
 
     @property
     def source(self) -> str:
-        """What errors about the area name: the file, else the option."""
-        return str(self.path) if self.path is not None else "--search-area"
+        """What errors about the area name: the file, else nothing (the field names it)."""
+        return str(self.path) if self.path is not None else ""
 
     def input_files(self) -> list[Path]:
         """The file the area is read from (its bytes go into the resume fingerprint)."""
@@ -275,7 +283,7 @@ class SearchAreaOptions:
     def geometry(self, frame: MeshFrame | None):
         """The area as a shapely Polygon or MultiPolygon in the mesh frame's (x, y), metres
         (a file's grown by :data:`AREA_FILE_TOLERANCE_M`); None when not given. Raises
-        InputError naming the file and ``--search-area``: no frame for a file, a file
+        InputError naming the file and the ``search_area`` field: no frame for a file, a file
         :func:`~nbvplan.io.gis.read_segments` refuses (unreadable, no polygon in it...)."""
         import shapely
 
@@ -284,12 +292,12 @@ class SearchAreaOptions:
         if self.path is None:
             return None
         if frame is None:
-            raise InputError(self.source, "--search-area", NO_FRAME.replace(
+            raise InputError(self.source, "search_area", NO_FRAME.replace(
                 "a GIS layer", "a search area file") + "; or give X0,Y0,X1,Y1")
         try:
             segments = read_segments(self.path, frame, role="the search area")
         except InputError as error:
-            raise InputError(self.source, f"--search-area {error.field}".strip(),
+            raise InputError(self.source, f"search_area {error.field}".strip(),
                              error.message) from None
         # Several polygons (segments of one search) are one area: their union.
         area = shapely.union_all([local_geometry(s.lonlat, frame) for s in segments])
@@ -306,6 +314,6 @@ class SearchAreaOptions:
         except InputError as error:
             where = "" if frame is None or self.path is None else (
                 f" (the mesh frame is {frame.describe()}: is that right?)")
-            raise InputError(self.source, "" if self.path is None else "--search-area",
+            raise InputError(self.source, "search_area",
                              error.message + where) from None
         return area

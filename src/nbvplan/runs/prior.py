@@ -97,9 +97,9 @@ class PriorOptions:
         checked to weigh some vertex of the region ``roi`` (InputError naming the prior)."""
         if self.prior is None:
             return None
-        source = "--prior" if self.is_ipp else str(self.raster)
+        source, field = ("", "prior") if self.is_ipp else (str(self.raster), "")
         if frame is None:
-            raise InputError(source, "", NO_PRIOR_FRAME)
+            raise InputError(source, field, NO_PRIOR_FRAME)
         if self.is_ipp:
             centre = ipp_in_frame(*parse_ipp(self.prior), frame)
             density = RingPrior(centre, self.prior_rings_m).density(scene.vertices_m)
@@ -108,6 +108,6 @@ class PriorOptions:
         try:
             vertex_weights(density[roi_vertex_ids(scene, roi)], source)
         except InputError as error:
-            raise InputError(source, "", f"{error.message} (the mesh frame is "
+            raise InputError(source, field, f"{error.message} (the mesh frame is "
                              f"{frame.describe()})") from None
         return density

@@ -92,7 +92,7 @@ def run_report(folder: Path, out: Path, mesh: Path | None = None,
     if home_m is not None:
         finite_array("home_m", home_m, (len(home_m),))
     if out.is_dir():
-        raise InputError(str(out), "--out", "is a folder; give a file name")
+        raise InputError(str(out), "out", "is a folder; give a file name")
     ensure_writable_dir(out.parent)
     if not folder.is_dir():
         raise InputError(str(folder), "", "is not a folder; give the --out folder of plan, "
@@ -166,7 +166,7 @@ def _plan_folder(folder: Path, mesh: Path | None) -> _FolderContent:
     """Cameras of a ``plan``/``select`` folder (its plan.json), with the mesh from ``--mesh``."""
 
     if mesh is None:
-        raise InputError(str(folder), "--mesh", "a plan folder does not record its mesh; give "
+        raise InputError(str(folder), "mesh", "a plan folder does not record its mesh; give "
                          "--mesh with the mesh it was planned on")
     camera_file = read_camera_file(folder / "plan.json")
     scene = load_scene(mesh)
