@@ -1,7 +1,7 @@
-"""The README's picture of a coverage GeoTIFF: a simulator forest placed on the map with an
-origin, 10 planned views, ``nbvplan coverage --out coverage.tif``, and the GeoTIFF read back
-through rasterio and drawn with matplotlib (as a GIS would show it: map coordinates, nodata
-where there is no ground).
+"""The picture of a coverage GeoTIFF in docs/geography.md: a simulator forest placed on the
+map with an origin, 10 planned views, ``nbvplan coverage --out coverage.tif``, and the
+GeoTIFF read back through rasterio and drawn with matplotlib (as a GIS would show it: map
+coordinates, nodata where there is no ground).
 
 Usage: python benchmarks/coverage_geotiff.py [--out docs/coverage_geotiff.png] [--views 10]
        [--origin 47.37,8.54,410] [--seed 1] [--work DIR]

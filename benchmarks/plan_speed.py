@@ -8,7 +8,7 @@ exact path is the reference (``nbvplan plan --exact``).
 Cases (20-view plans from the 36 nadir cameras, default pose box unless said):
 
 - ``default``: the island forest (``--surround 0 --understory none``: the default forest the
-  README's tables were measured on, 47k faces), terrain-following default band;
+  tables of docs/performance.md were measured on, 47k faces), terrain-following default band;
 - ``below-canopy``: the island forest, a fixed band z in [5, 20] m, its low half below the
   canopy top (10.8 m on seed 0), as a user flying among the tree tops would set it;
 - ``tall-trees``: the forest the issue that asked for this benchmark was tried on, one this
@@ -62,11 +62,11 @@ CASES = {
     "benchmark": (BENCHMARK_CONFIG, None),
     "forest": (ForestConfig(), None),
 }
-"""Case -> (forest, z range or None for the default band). The README's cases are the island
-(the paper's world, as they were measured); ``forest`` is today's default world, the search
-area inside 20 m of forest with an understory, planned as ``plan --search-area`` plans it:
-the fitness counts the area's vertices only and the pose box is the area grown by the
-margin."""
+"""Case -> (forest, z range or None for the default band). The cases of docs/performance.md
+are the island (the paper's world, as they were measured); ``forest`` is today's default
+world, the search area inside 20 m of forest with an understory, planned as ``plan
+--search-area`` plans it: the fitness counts the area's vertices only and the pose box is the
+area grown by the margin."""
 
 
 def one_plan(case: str, fitness: str, exact: bool, views: int, seed: int, threads: int,

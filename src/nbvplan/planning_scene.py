@@ -40,7 +40,7 @@ itself (in the mesh's version) and are replaced by the model's triangles."""
 @dataclass(frozen=True)
 class CanopyModel:
     """How the planner reads a 2.5D canopy; defaults calibrated on the simulator's forests
-    (see the README's reconstruction study)."""
+    (see docs/study.md, "Planning on what the first flight reconstructed")."""
 
     wall_slope_deg: float = 60.0
     """Faces steeper than this (angle between the face's normal and the vertical) are walls of

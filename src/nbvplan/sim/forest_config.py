@@ -340,6 +340,6 @@ def island(config: ForestConfig | None = None) -> ForestConfig:
 BENCHMARK_CONFIG = island(ForestConfig(ground_spacing_m=0.25, leaf_cluster_radius_m=0.45))
 """An island forest of about 200 000 faces and 215 000 vertices with the default's trees and
 leaf area (five times as many, smaller leaf clusters and a finer ground), for timing the
-planner on a mesh size the README's timings were measured at. Its smaller clusters leave
+planner on a mesh size docs/performance.md's timings were measured at. Its smaller clusters leave
 more, smaller gaps: the nadir grid sees more targets there (about 60 of 100), so calibrated
 numbers come from the default configuration."""
