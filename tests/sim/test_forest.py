@@ -716,3 +716,27 @@ def test_the_understory_makes_way_for_the_targets(understory_forest):
             along = a + np.linspace(0.0, 1.0, 80)[:, None] * (b - a)
             near = np.hypot(*(along - target.centre_m[:2]).T).min()
             assert near > log.radius_m + 0.25, (target.index, log)
+
+
+def test_a_body_laid_on_the_forest_s_terrain_is_the_forest_s_target(hilly_forest):
+    # lay_body drapes a body as the generator does: laid where a target lies, on the same
+    # (rolling, smooth) terrain, it is that target to the bit; on a ground 2 m higher it is the
+    # same body 2 m up.
+    from nbvplan.sim.forest import lay_body
+
+    size = hilly_forest.config.target_size_m
+    for target in hilly_forest.targets[:5]:
+        body = lay_body(target.index, np.array(target.centre_m[:2]), target.heading_deg,
+                        target.posture, size, hilly_forest.terrain)
+        np.testing.assert_array_equal(body.vertices_m, target.vertices_m)
+        np.testing.assert_array_equal(body.faces, target.faces)
+        assert body.centre_m == pytest.approx(target.centre_m)
+
+    class Raised:
+        def height_m(self, xy):
+            return hilly_forest.terrain.height_m(xy) + 2.0
+
+    target = hilly_forest.targets[0]
+    raised = lay_body(0, np.array(target.centre_m[:2]), target.heading_deg, target.posture,
+                      size, Raised())
+    np.testing.assert_allclose(raised.vertices_m[:, 2], target.vertices_m[:, 2] + 2.0)

@@ -985,6 +985,23 @@ def redraw_targets(forest: Forest, rng: np.random.Generator) -> Forest:
     return dataclasses.replace(forest, targets=targets)
 
 
+def lay_body(index: int, centre_xy: np.ndarray, heading_deg: float, posture: Posture,
+             size_m: tuple[float, float, float], ground) -> Target:
+    """A target body of the study's shape lying (or sitting) at ``centre_xy`` on ``ground``.
+
+    For probes laid where a planner's own model says the ground is (``ground`` is anything
+    with ``height_m((N, 2) xy) -> (N,)`` metres, e.g. an estimated ground model), not only on a
+    forest's terrain. The body is draped as :func:`_place_targets` drapes it.
+    """
+    centre = np.asarray(centre_xy, dtype=np.float64).reshape(2)
+    vertices, faces = _target_mesh(_body_boxes(posture, size_m), centre,
+                                   _body_axes(heading_deg), ground)
+    under = float(np.asarray(ground.height_m(centre[None, :])).reshape(-1)[0])
+    return Target(index=index, vertices_m=vertices, faces=faces,
+                  centre_m=(float(centre[0]), float(centre[1]), under),
+                  heading_deg=float(heading_deg), posture=posture)
+
+
 def _overlaps_any(centre: np.ndarray, axes: np.ndarray, half: np.ndarray,
                   centres: np.ndarray, all_axes: np.ndarray, all_half: np.ndarray) -> bool:
     """Separating-axis test of one oriented rectangle against many (2D footprints)."""
