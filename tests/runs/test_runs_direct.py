@@ -123,3 +123,55 @@ def test_the_command_line_names_the_option_of_a_runs_field(toy, planned, tmp_pat
     one_line_error(run("export", planned.out_dir / "plan.json", "--format", "qgc", "--out",
                        tmp_path / "m.plan", "--home", "1,1"), "--home", "--mesh")
     one_line_error(run("report", planned.out_dir, "--out", tmp_path / "r.html"), "--mesh")
+
+
+def test_a_runs_messages_name_fields_and_the_command_line_names_their_options(toy, planned,
+                                                                               tmp_path):
+    """A run's message names what to give as a field (in backquotes), never as an option;
+    the command line shows the same message with each field named as its option."""
+    from conftest import one_line_error, run
+
+    mesh, source, folder = toy
+    plan_json = planned.out_dir / "plan.json"
+
+    def message(call) -> str:
+        error = field_error(call)
+        assert "--" not in error.message, error
+        return error.message
+
+    cases = [
+        # a take-off point of x, y needs the mesh
+        (lambda: run_export(plan_json, tmp_path / "m.plan",
+                            ExportOptions(fmt="qgc", home_m=(1.0, 1.0))), "`mesh`",
+         ("export", plan_json, "--format", "qgc", "--out", tmp_path / "m.plan", "--home",
+          "1,1"), ("--home", "give --mesh, or X,Y,Z")),
+        # simultaneous sorties need a home per drone
+        (lambda: ExportOptions(fmt="qgc", drones=2, sorties="simultaneous"), "`homes_m`",
+         ("export", plan_json, "--format", "qgc", "--drones", 2, "--sorties", "simultaneous",
+          "--out", tmp_path / "d"), ("give --home:", "(--sorties sequential)")),
+        # resume without a checkpoint
+        (lambda: run_plan(mesh, source, PlanOptions(views=1), tmp_path / "empty",
+                          resume=True), "`resume`",
+         ("plan", mesh, "--cameras", source.path, "--origin", "47.37,8.54,410", "--views", 1,
+          "--out", tmp_path / "empty", "--resume"), ("--resume", "run without --resume")),
+        # a height band given twice
+        (lambda: PlanOptions(z_range_m=(2.0, 5.0), agl_range_m=(2.0, 5.0)), "`z_range_m`",
+         ("plan", mesh, "--cameras", source.path, "--out", tmp_path / "p", "--z-range", "2,5",
+          "--agl-range", "2,5"), ("give --z-range or --agl-range, not both",)),
+        # the slab canopy needs a ground model
+        (lambda: SceneModel(canopy="slab"), "`ground`",
+         ("plan", mesh, "--cameras", source.path, "--out", tmp_path / "p", "--canopy", "slab"),
+         ("--canopy", "give --ground auto")),
+        # rings without a point
+        (lambda: PriorOptions(prior_rings_m=(1.0, 2.0, 3.0, 4.0)), "`prior`",
+         ("plan", mesh, "--cameras", source.path, "--out", tmp_path / "p", "--prior-rings",
+          "1,2,3,4"), ("--prior-rings", "give --prior ipp:LAT,LON")),
+        # a plan folder does not record its mesh
+        (lambda: run_report(planned.out_dir, tmp_path / "r.html"), "`mesh`",
+         ("report", planned.out_dir, "--out", tmp_path / "r.html"), ("give --mesh",)),
+    ]
+    for call, field, args, needles in cases:
+        assert field in message(call)
+        result = run(*args)
+        one_line_error(result, *needles)
+        assert "`" not in result.output, result.output

@@ -13,6 +13,7 @@ import contextlib
 import functools
 import inspect
 import math
+import re
 import warnings
 from collections.abc import Callable, Collection, Mapping
 from enum import StrEnum
@@ -63,6 +64,18 @@ FILE_FIELDS = frozenset({"out", "resume", "segments", "cell_m", "search_area"})
 came from, or which option's value did not suit it."""
 
 
+FIELD_MENTION = re.compile(r"`([a-z][a-z0-9_]*)`")
+"""How a run's message names a field the user may set (``give `mesh`, or X,Y,Z``): the field
+in backquotes, which :func:`naming_options` turns into the option that sets it."""
+
+
+def naming_options(text: str, renames: Mapping[str, str] | None = None) -> str:
+    """A run's text (an error's message, a note) with every field it names in backquotes
+    named as the option that sets it (:func:`option_name`): ``give `home_m` X,Y,Z`` ->
+    ``give --home X,Y,Z``."""
+    return FIELD_MENTION.sub(lambda match: option_name(match[1], renames), text)
+
+
 @contextlib.contextmanager
 def option_errors(renames: Mapping[str, str] | None = None,
                   fields: Collection[str] | None = None, also: Collection[str] = ()):
@@ -70,16 +83,20 @@ def option_errors(renames: Mapping[str, str] | None = None,
     that sets it, so the one line names what the user typed: one that names no file becomes
     the option's (only for ``fields``, where given: around a run, whose core may name fields
     no option sets); one that names a file keeps it, its field (of :data:`FILE_FIELDS` or
-    ``also``, alone or before a space: ``search_area features[0]``) named as the option."""
+    ``also``, alone or before a space: ``search_area features[0]``) named as the option. The
+    fields its message names (:data:`FIELD_MENTION`) become options too, whichever it is."""
     try:
         yield
     except InputError as error:
+        message = naming_options(error.message, renames)
         head, _, rest = error.field.partition(" ")
         if not error.source and (fields is None or head in fields):
-            raise InputError(option_name(error.field, renames), "", error.message) from None
+            raise InputError(option_name(error.field, renames), "", message) from None
         if error.source and (head in FILE_FIELDS or head in also):
             raise InputError(error.source, f"{option_name(head, renames)} {rest}".strip(),
-                             error.message) from None
+                             message) from None
+        if message != error.message:
+            raise InputError(error.source, error.field, message) from None
         raise
 
 
@@ -93,7 +110,9 @@ def handles_input_errors(command: Callable) -> Callable:
         try:
             return command(*args, **kwargs)
         except InputError as error:
-            console.print(f"[bold red]error:[/] {escape(str(error))}", highlight=False,
+            # A field the message names outside option_errors gets its option's plain name.
+            line = str(InputError(error.source, error.field, naming_options(error.message)))
+            console.print(f"[bold red]error:[/] {escape(line)}", highlight=False,
                           soft_wrap=True)
             raise typer.Exit(2) from None
         except KeyboardInterrupt:
@@ -267,9 +286,9 @@ def parse_camera_model(text: str | None, camera: str | None = None):
 
 
 MESH_HELP = "Scene mesh (PLY, OBJ, STL or GLB), metres, the same frame as the cameras."
-CAMERAS_HELP = ("The cameras already placed: our camera file (JSON, see README) or pose CSV, a "
-                "folder of DJI photos, a COLMAP model, an OpenDroneMap/OpenSfM project, a "
-                "Metashape .xml or a NeRF transforms.json (told from the path).")
+CAMERAS_HELP = ("The cameras already placed: our camera file (JSON, see docs/formats.md) or "
+                "pose CSV, a folder of DJI photos, a COLMAP model, an OpenDroneMap/OpenSfM "
+                "project, a Metashape .xml or a NeRF transforms.json (told from the path).")
 
 MeshArgument = Annotated[Path, typer.Argument(help=MESH_HELP)]
 CamerasOption = Annotated[Path, typer.Option("--cameras", help=CAMERAS_HELP)]

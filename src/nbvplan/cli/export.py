@@ -22,6 +22,7 @@ from nbvplan.cli.common import (
     OffsetOption,
     console,
     handles_input_errors,
+    naming_options,
     option_errors,
     out_console,
     parse_frame,
@@ -36,7 +37,8 @@ SAFETY_DEFAULTS = SafetyConfig()
 EXPORT_OPTION_NAMES = {"cruise_speed_m_s": "--speed", "max_flight_time_s": "--battery-s",
                        "drone_model": "--drone-model",
                        "clearance_m": "--min-distance", "min_agl_m": "--min-agl",
-                       "fmt": "--format", "home_m": "--home", **FRAME_OPTION_NAMES}
+                       "fmt": "--format", "home_m": "--home", "homes_m": "--home",
+                       **FRAME_OPTION_NAMES}
 
 
 @app.command()
@@ -151,14 +153,16 @@ def export(
                              "--origin/--crs is ignored"), highlight=False, soft_wrap=True)
     if run.home_found is not None:
         point = run.home_w
+        found = naming_options(run.home_found, EXPORT_OPTION_NAMES)
         console.print(escape(f"home: ({point[0]:.2f}, {point[1]:.2f}, {point[2]:.2f}) m, "
-                             f"{run.home_found}; give --home to choose another take-off "
-                             "point"), highlight=False, soft_wrap=True)
+                             f"{found}; give --home to choose another take-off point"),
+                      highlight=False, soft_wrap=True)
     for name, planned_deg, flown_deg in run.clamped:
         console.print(escape(f"gimbal: {name} clamped from {planned_deg:+g} to {flown_deg:+g} "
                              f"deg ({run.limits.describe_gimbal()})"),
                       highlight=False, soft_wrap=True)
     for note in run.notes:
+        note = naming_options(note, EXPORT_OPTION_NAMES)
         console.print(f"[yellow]note:[/] {escape(note)}", highlight=False, soft_wrap=True)
     _print_summary(run, fmt)
     if len(run.routes) > 1:

@@ -130,7 +130,7 @@ def read_checkpoint(out_dir: str | os.PathLike, command: str, fingerprint: str) 
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise InputError(source, "resume", "no checkpoint in this folder; run without "
-                         "--resume to start") from None
+                         "`resume` to start") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(source, "", f"cannot read the checkpoint ({exc})") from None
     try:
@@ -149,10 +149,10 @@ def read_checkpoint(out_dir: str | os.PathLike, command: str, fingerprint: str) 
         raise InputError(source, "format", f"not a version-{FORMAT_VERSION} checkpoint")
     if payload.get("command") != command:
         raise InputError(source, "command", f"made by 'nbvplan {payload.get('command')}', "
-                         f"not 'nbvplan {command}'; use another --out")
+                         f"not 'nbvplan {command}'; use another `out`")
     if payload.get("fingerprint") != fingerprint:
         raise InputError(source, "fingerprint", "made with other inputs or options; resume "
-                         "with the same ones, or run without --resume to start over")
+                         "with the same ones, or run without `resume` to start over")
     state = payload.get("state")
     if not isinstance(state, dict):
         raise InputError(source, "state", "must be an object")

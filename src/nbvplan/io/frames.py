@@ -358,7 +358,7 @@ def _parsed_crs(text: str, source: str, field: str):
             else "not a projected CRS"
         raise InputError(source, field, f"{_crs_name(crs)} is {kind}; a mesh frame is in "
                          "metres: give a projected CRS (the UTM zone, EPSG:326zz or 327zz) or "
-                         "--origin for local ENU")
+                         "`origin` for local ENU")
     for axis in horizontal.axis_info[:2]:
         if axis.unit_name not in ("metre", "meter") or abs(axis.unit_conversion_factor - 1) > 0:
             raise InputError(source, field, f"{_crs_name(crs)} is in {axis.unit_name}; a mesh "

@@ -150,12 +150,12 @@ def read_results_json(path: str | Path, config: StudyConfig) -> list[RunResult]:
         payload = json.loads(Path(path).read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise InputError(source, "resume", "no results.json in this folder; run without "
-                         "--resume to start") from None
+                         "`resume` to start") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputError(source, "", f"cannot read the study's results ({exc})") from None
     if not isinstance(payload, dict) or payload.get("config") != _config_json(config):
         raise InputError(source, "config", "written by a study with other options; resume "
-                         "with the same ones, or run without --resume to start over")
+                         "with the same ones, or run without `resume` to start over")
     intrinsics = study_intrinsics(config)
     try:
         return [_run_from_json(entry, intrinsics) for entry in payload["runs"]]

@@ -214,7 +214,7 @@ def ground_coverage(scene: Scene, frame: MeshFrame, cell_m: float, source: str =
         grid = grid.keeping(inside)
         if not grid.ground.any():
             raise InputError(source, "ground", f"no ground cell of {grid.cell_m:g} m takes a "
-                             "vertex in the search area (a smaller --cell?)")
+                             "vertex in the search area (a smaller `cell_m`?)")
     return GroundCoverage(frame, grid, {}, {})
 
 
@@ -248,7 +248,7 @@ def check_segments_path(path: Path | None) -> None:
 def load_segments(path: Path, frame: MeshFrame | None, mesh: Path) -> tuple[Segment, ...]:
     """The segments of ``path`` in the frame's map coordinates; InputError without a frame."""
     if frame is None:
-        raise InputError(str(mesh), "frame", NO_FRAME.replace("a GIS layer", "--segments"))
+        raise InputError(str(mesh), "frame", NO_FRAME.replace("a GIS layer", "`segments`"))
     return read_segments(path, frame)
 
 

@@ -138,13 +138,13 @@ class ExportOptions:
             raise InputError("", "home_m", "give one home, or one per drone, not both")
         if len(homes) > 1 and (self.sorties != "simultaneous" or len(homes) != self.drones):
             raise InputError("", "home_m", f"{len(homes)} take-off points: several are for "
-                             f"simultaneous sorties, one per drone (--sorties simultaneous "
-                             f"--drones {len(homes)})")
+                             f"simultaneous sorties, one per drone (`sorties` simultaneous, "
+                             f"`drones` {len(homes)})")
         if self.sorties == "simultaneous" and self.drones > 1 and len(homes) != self.drones:
             raise InputError("", "home_m", f"simultaneous sorties are launched together, so "
                              f"each of the {self.drones} drones needs its own take-off point: "
-                             f"give --home once per drone ({self.drones} times), or fly them "
-                             "one after another (--sorties sequential)")
+                             f"give `homes_m`: a take-off point once per drone ({self.drones} "
+                             "times), or fly them one after another (`sorties` sequential)")
         check_choice("altitude", self.altitude, ALTITUDE_MODES)
         check_integer("seed", self.seed, 0)
         frame = as_frame(self.origin, self.frame)
@@ -174,7 +174,8 @@ class ExportRun:
     home_w: np.ndarray
     """(3,) float64, metres: the take-off point."""
     home_found: str | None
-    """How the take-off point was found, when it was not given in full."""
+    """How the take-off point was found, when it was not given in full (a field it names in
+    backquotes, as an InputError's message does)."""
     notes: tuple[str, ...]
     """What the pilot must know or set for this format and firmware."""
     ignored_origin: bool
@@ -205,14 +206,14 @@ def run_export(plan: Path, out: Path, options: ExportOptions, mesh: Path | None 
     """Fly the planned cameras of ``plan`` as a mission in ``out``; ``on_route(route)`` is
     called once the route is checked, before an unsafe one is refused."""
     if options.home_m is not None and len(options.home_m) == 2 and mesh is None:
-        raise InputError("", "home_m", "X,Y alone takes Z from the mesh: give --mesh, or X,Y,Z")
+        raise InputError("", "home_m", "X,Y alone takes Z from the mesh: give `mesh`, or X,Y,Z")
     if options.drones == 1:
         if out.is_dir():
             raise InputError(str(out), "out", "is a folder; give a file name")
         ensure_writable_dir(out.parent)
     else:
         if out.exists() and not out.is_dir():
-            raise InputError(str(out), "out", "with --drones above 1 the missions go into a "
+            raise InputError(str(out), "out", "with `drones` above 1 the missions go into a "
                              "folder: give a folder")
         # The folder itself is made only once every mission is ready.
         ensure_writable_dir(out if out.is_dir() else _existing_parent(out))
@@ -228,8 +229,8 @@ def run_export(plan: Path, out: Path, options: ExportOptions, mesh: Path | None 
         frame = mesh_georeference(mesh)
     if frame is None:
         raise InputError(str(plan), "origin", "missing; the plan records no mesh frame (origin "
-                         "or frame): give --origin LAT,LON,ALT (local ENU) or --crs EPSG:XXXX "
-                         "[--offset X,Y]")
+                         "or frame): give `origin` LAT,LON,ALT (local ENU) or `crs` EPSG:XXXX "
+                         "[`offset_m` X,Y]")
     ignored_origin = camera_file.frame is not None and options.frame not in (
         None, camera_file.frame)
     scene = load_scene(mesh) if mesh is not None else None
@@ -420,8 +421,8 @@ def _within_gimbal_range(planned: list[CameraRecord], limits: AircraftLimits, cl
             continue
         if not clamp:
             raise InputError(str(plan), camera.name, f"{problem}: plan it within that range, "
-                             "give the gimbal's own with --gimbal-pitch-range MIN,MAX, or "
-                             "--clamp-gimbal")
+                             "give the gimbal's own with `gimbal_pitch_range_deg` MIN,MAX, or "
+                             "`clamp_gimbal`")
         pitch = limits.clamped_pitch_deg(camera.pitch_deg)
         clamped.append((camera.name, camera.pitch_deg, pitch))
         kept.append(dataclasses.replace(record, camera=camera.with_pose(
@@ -532,17 +533,18 @@ def takeoff_point(home: tuple[float, ...] | None, scene: Scene | None,
             raise InputError("", "home_m", f"({home[0]:g}, {home[1]:g}) is outside the mesh: "
                              "give a take-off point on it")
         point = np.array([home[0], home[1], _mm(surfaces[-1])])
-        return point, (f"the mesh's lowest surface at --home {home[0]:g},{home[1]:g}")
+        return point, (f"the mesh's lowest surface at `home_m` {home[0]:g},{home[1]:g}")
     initial = [r for r in records if r.role == "initial"]
     if scene is not None:
         if not initial:
             raise InputError("", "home_m", "missing, and the plan has no initial camera to take "
-                             "off below: give --home X,Y,Z (or X,Y) on the mesh")
+                             "off below: give `home_m` X,Y,Z (or X,Y) on the mesh")
         camera = initial[0].camera
         surfaces = surface_heights_m(scene, camera.position_m[:2])
         if not len(surfaces):
             raise InputError("", "home_m", f"missing, and the first initial camera "
-                             f"{camera.name} is outside the mesh: give --home X,Y,Z on the mesh")
+                             f"{camera.name} is outside the mesh: give `home_m` X,Y,Z on the "
+                             "mesh")
         point = np.array([*camera.position_m[:2], _mm(surfaces[-1])])
         return point, (f"the mesh's lowest surface below the first initial camera "
                          f"{camera.name}")
@@ -556,7 +558,7 @@ def takeoff_point(home: tuple[float, ...] | None, scene: Scene | None,
                            f"{camera.name} ({float(above):g} m above it)")
     raise InputError("", "home_m", "missing: every height of the mission counts from the "
                      "take-off point, and the local frame's z = 0 need not be the ground; give "
-                     "--home X,Y,Z, or --mesh to take off from the ground below the first "
+                     "`home_m` X,Y,Z, or `mesh` to take off from the ground below the first "
                      "initial camera")
 
 
@@ -567,7 +569,8 @@ def _mm(height_m: float) -> float:
 
 
 def flight_notes(mission, fmt: str, autopilot: str, photo_command: str) -> list[str]:
-    """What the pilot must know or set for this format and firmware (see the README)."""
+    """What the pilot must know or set for this format and firmware (see docs/missions.md);
+    a field a note names is in backquotes, as in an InputError's message."""
     from nbvplan.io.missions.litchi import HEADING_NOTE
 
     if fmt in ("kml", "geojson"):
@@ -588,7 +591,7 @@ def flight_notes(mission, fmt: str, autopilot: str, photo_command: str) -> list[
                      "gimbal pitch by DO_MOUNT_CONTROL needs a mount set up (MNT1_TYPE)")
         if photo_command == "image-start-capture":
             notes.append("ArduPilot runs IMAGE_START_CAPTURE from 4.4 on; for older firmware "
-                         "export with --photo-command digicam-control")
+                         "export with `photo_command` digicam-control")
     return notes
 
 

@@ -43,8 +43,8 @@ AREA_FILE_TOLERANCE_M = 0.001
 (nbvplan writes 1e-8 degrees, about a millimetre), so that a vertex on an edge drawn along the
 mesh's grid (the edge of a simulated forest's ``area.geojson``) stays inside, as it does in the
 box of the same area."""
-NO_FRAME = ("a GIS layer needs the mesh frame's geography: give --origin LAT,LON,ALT (local "
-            "ENU) or --crs EPSG:XXXX [--offset X,Y] (or a camera file that records its frame)")
+NO_FRAME = ("a GIS layer needs the mesh frame's geography: give `origin` LAT,LON,ALT (local "
+            "ENU) or `crs` EPSG:XXXX [`offset_m` X,Y] (or a camera file that records its frame)")
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,7 @@ class SceneModel:
         if not isinstance(self.ground, str) or not self.ground:
             raise InputError("", "ground", "must be none, auto or a file")
         if self.canopy == "slab" and self.ground == "none":
-            raise InputError("", "canopy", "slab needs a ground model: give --ground auto or "
+            raise InputError("", "canopy", "slab needs a ground model: give `ground` auto or "
                              "a ground file")
 
     @property
@@ -124,11 +124,11 @@ class FrameOptions:
 
     def __post_init__(self) -> None:
         if self.crs is not None and self.origin is not None:
-            raise InputError("", "crs", "give --crs (a projected mesh frame) or --origin (local "
+            raise InputError("", "crs", "give `crs` (a projected mesh frame) or `origin` (local "
                              "ENU about a point), not both")
         if self.offset_m is not None:
             if self.crs is None:
-                raise InputError("", "offset_m", "shifts a projected mesh frame: give --crs too")
+                raise InputError("", "offset_m", "shifts a projected mesh frame: give `crs` too")
             if len(self.offset_m) not in (2, 3):
                 raise InputError("", "offset_m", "needs 2 or 3 numbers (X,Y or X,Y,Z)")
             check_numbers("offset_m", self.offset_m, len(self.offset_m))

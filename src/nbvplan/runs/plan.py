@@ -94,7 +94,7 @@ class PlanOptions:
     pitch_range_deg: tuple[float, float] = DEFAULT_PITCH_RANGE_DEG
     """Gimbal pitch range, degrees (-90 = nadir)."""
     roi: str = "all"
-    """One of :data:`~nbvplan.planner.ROI_KINDS`: the vertices the fitness counts (``ground``
+    """One of :data:`~nbvplan.roi.ROI_KINDS`: the vertices the fitness counts (``ground``
     with a ground model: the model's vertices)."""
     model: SceneModel = field(default_factory=SceneModel)
     """What the planner makes of the mesh: the ground under it and its canopy."""
@@ -107,7 +107,7 @@ class PlanOptions:
     the depth table; slower, nearer the exact search on large dense crowns)."""
     table_grid: int | None = None
     """Direction bins per side of the default search's depth table (G x G over the sphere);
-    None: the planner's choice for the pose box (:func:`~nbvplan.planner.table_grid_for`:
+    None: the planner's choice for the pose box (:func:`~nbvplan.pose_box.table_grid_for`:
     32 where the box reaches below the mesh's surface, else 16)."""
     robust: tuple[float, float] | None = None
     """(sigma_m, sigma_deg): score each candidate by its mean fitness over ``robust_copies``
@@ -151,12 +151,12 @@ class PlanOptions:
             check_number("column_clearance_m", self.column_clearance_m, 0.0, 100.0)
         gsd_limit_m(self.max_gsd_cm)
         if self.z_range_m is not None and self.agl_range_m is not None:
-            raise InputError("", "agl_range_m", "give --z-range or --agl-range, not both")
+            raise InputError("", "agl_range_m", "give `z_range_m` or `agl_range_m`, not both")
         if self.agl_range_m is not None:
             low, high = check_interval("agl_range_m", self.agl_range_m, 0.0)
             if high > self.max_agl_m:
                 raise InputError("", "agl_range_m", f"reaches {high:g} m above ground, over "
-                                 f"the limit of {self.max_agl_m:g} m (--max-agl)")
+                                 f"the limit of {self.max_agl_m:g} m (`max_agl_m`)")
         if self.n_threads is not None:
             check_integer("n_threads", self.n_threads, 1)
         self.planner_config()  # checks robust and robust_copies

@@ -18,8 +18,8 @@ from nbvplan.prior import RingPrior, check_rings, vertex_weights
 from nbvplan.roi import roi_vertex_ids
 from nbvplan.scene import Scene
 
-NO_PRIOR_FRAME = ("needs the mesh frame's geography: give --origin LAT,LON,ALT (local ENU) or "
-                  "--crs EPSG:XXXX [--offset X,Y] (or a camera file that records its frame)")
+NO_PRIOR_FRAME = ("needs the mesh frame's geography: give `origin` LAT,LON,ALT (local ENU) or "
+                  "`crs` EPSG:XXXX [`offset_m` X,Y] (or a camera file that records its frame)")
 
 
 @dataclass(frozen=True)
@@ -43,7 +43,7 @@ class PriorOptions:
         if self.prior is None:
             if self.prior_rings_m is not None:
                 raise InputError("", "prior_rings_m", "rings are about an initial planning "
-                                 "point: give --prior ipp:LAT,LON too")
+                                 "point: give `prior` ipp:LAT,LON too")
             return
         if not isinstance(self.prior, str) or not self.prior.strip():
             raise InputError("", "prior", "give ipp:LAT,LON or a raster file")
@@ -51,11 +51,11 @@ class PriorOptions:
             parse_ipp(self.prior)
             if self.prior_rings_m is None:
                 raise InputError("", "prior_rings_m", "ipp: needs the distance rings of the "
-                                 "person's category: --prior-rings R25,R50,R75,R95 (metres; "
+                                 "person's category: `prior_rings_m` R25,R50,R75,R95 (metres; "
                                  "from lost-person behaviour statistics)")
             object.__setattr__(self, "prior_rings_m", check_rings(self.prior_rings_m))
         elif self.prior_rings_m is not None:
-            raise InputError("", "prior_rings_m", "rings are for --prior ipp:LAT,LON, not for "
+            raise InputError("", "prior_rings_m", "rings are for `prior` ipp:LAT,LON, not for "
                              "a raster")
 
     @property

@@ -95,7 +95,7 @@ def run_report(folder: Path, out: Path, mesh: Path | None = None,
         raise InputError(str(out), "out", "is a folder; give a file name")
     ensure_writable_dir(out.parent)
     if not folder.is_dir():
-        raise InputError(str(folder), "", "is not a folder; give the --out folder of plan, "
+        raise InputError(str(folder), "", "is not a folder; give the output folder of plan, "
                          "select, simulate or demo")
     figures = tuple((path.name, _read_bytes(path)) for path in sorted(folder.glob("*.png"))
                     if path.name != SEGMENTS_MAP)
@@ -167,7 +167,7 @@ def _plan_folder(folder: Path, mesh: Path | None) -> _FolderContent:
 
     if mesh is None:
         raise InputError(str(folder), "mesh", "a plan folder does not record its mesh; give "
-                         "--mesh with the mesh it was planned on")
+                         "`mesh` with the mesh it was planned on")
     camera_file = read_camera_file(folder / "plan.json")
     scene = load_scene(mesh)
     initial = tuple(ReportCamera(r.camera, "initial") for r in camera_file.cameras
@@ -202,7 +202,7 @@ def _study_folder(folder: Path, mesh: Path | None) -> _FolderContent:
             raise InputError(str(results_path), f"runs[{run.run}].n_faces",
                              f"the regenerated forest has {forest.scene.n_faces} faces, the "
                              f"study's had {run.n_faces} (another nbvplan version?); give "
-                             "--mesh")
+                             "`mesh`")
         scene, render_scene = forest.scene, forest.scene_with_targets()
         face_target_ids = forest.face_target_ids()
         mesh_source = (f"(the forest of run {run.run}, regenerated from results.json; its "
@@ -285,9 +285,9 @@ def _with_route(view_set: ViewSet, home_w: np.ndarray, seed: int) -> ViewSet:
     route = plan_route([v.camera.name for v in view_set.planned],
                        np.array([v.camera.position_m for v in view_set.planned]), values,
                        np.random.default_rng(seed), home_w)
-    note = (f"The order nbvplan export --seed {seed} flies these views in, from the take-off "
-            "point and back; not checked against the mesh here (export --mesh checks "
-            "clearance and height, and may lift or drop views).")
+    note = (f"The order nbvplan export flies these views in with seed {seed}, from the "
+            "take-off point and back; not checked against the mesh here (export with the "
+            "mesh checks clearance and height, and may lift or drop views).")
     return dataclasses.replace(view_set, route=route, route_note=note)
 
 

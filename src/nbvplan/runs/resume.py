@@ -92,5 +92,5 @@ def resume_views(out_dir: Path, command: str, fingerprint: str,
     missing = [n for n in done_names if n not in by_name]
     if missing:
         raise InputError(str(plan_path), "cameras", f"lacks the checkpoint's views "
-                         f"{', '.join(missing)}; run without --resume to start over")
+                         f"{', '.join(missing)}; run without `resume` to start over")
     return [planned_view(by_name[n], str(plan_path)) for n in done_names]

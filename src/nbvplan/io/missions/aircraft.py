@@ -142,7 +142,7 @@ def check_mission_limits(mission: Mission, limits: AircraftLimits) -> None:
         raise InputError("", "waypoints", f"the {limits.label} takes at most "
                          f"{limits.max_waypoints} waypoints per mission; this one has {count} "
                          f"({len(mission.views)} views and the 2 climb points): fly fewer views "
-                         "in each (--battery-s, or --drones for more sorties)")
+                         "in each (`max_flight_time_s`, or `drones` for more sorties)")
     points = np.array([w.position_w for w in mission.waypoints])
     steps = np.linalg.norm(np.diff(points, axis=0), axis=1)
     for k, step in enumerate(steps):

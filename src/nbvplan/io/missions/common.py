@@ -322,7 +322,7 @@ def build_mission(cameras: Sequence[Camera], steps: Sequence[int], route: Route,
     if altitude == "amsl" and frame.height_kind == "ellipsoidal":
         raise InputError("", "altitude", f"amsl: the heights of {frame.describe()} are "
                          "ellipsoidal, and heights above mean sea level need a geoid model "
-                         "nbvplan does not fetch; export with --altitude relative")
+                         "nbvplan does not fetch; export with `altitude` relative")
     if not (len(cameras) == len(steps) == len(route.names)):
         raise InputError("", "cameras", "cameras, steps and the route's views differ in number")
     if not route.order:
