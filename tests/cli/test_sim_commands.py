@@ -222,7 +222,7 @@ def test_demo_end_to_end(tmp_path):
     config = json.loads((tmp_path / "demo" / "results.json").read_text())["config"]
     assert config["forest"]["surround_m"] == 20.0 and config["forest"]["shrub_cover"] == 0.25
     summary = (tmp_path / "demo" / "summary.md").read_text()
-    for method in ("visibility", "geometry", "random", "nadir", "oblique-grid",
+    for method in ("visibility", "geometry", "random", "nadir", "oblique-grid", "perimeter-ring",
                    "visibility on reconstruction", "ground-visibility on reconstruction"):
         assert f"| {method} |" in summary
 

@@ -72,8 +72,9 @@ STUDY_OPTION_NAMES = {"methods": "--fitness", "models": "--model",
                       "pose_noise": "--pose-noise", "area_size_m": "--area-size",
                       "ceiling_poses": "--ceiling"}
 DEMO_METHODS = ("visibility", "geometry", "ground-visibility", "random", "nadir",
-                "oblique-grid")
-"""The demo's methods: both fitnesses, J_v on the ground, and the three baselines."""
+                "oblique-grid", "perimeter-ring")
+"""The demo's methods: both fitnesses, J_v on the ground, and the four baselines (the
+perimeter ring, the strongest of them in the forest that goes on, included)."""
 DEMO_MODELS = ("truth", "reconstruction")
 """The demo plans on both: the true forest and the reconstruction of its nadir photos."""
 
