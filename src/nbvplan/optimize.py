@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import random
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -191,19 +192,25 @@ class SearchResult:
 
 
 _DEAP_TYPES: tuple | None = None
+_DEAP_TYPES_LOCK = threading.Lock()
 
 
 def _deap_types():
     """DEAP's creator classes, created once (creator.create mutates a module-global namespace)."""
     global _DEAP_TYPES
-    if _DEAP_TYPES is None:
-        from deap import base, creator
+    if _DEAP_TYPES is not None:  # every clone asks: no lock once made
+        return _DEAP_TYPES
+    # Two threads planning at once would otherwise both create the classes (DEAP warns, and
+    # the first thread's individuals would be of a class replaced under them).
+    with _DEAP_TYPES_LOCK:
+        if _DEAP_TYPES is None:
+            from deap import base, creator
 
-        if not hasattr(creator, "NbvFitnessMax"):
-            creator.create("NbvFitnessMax", base.Fitness, weights=(1.0,))
-        if not hasattr(creator, "NbvIndividual"):
-            creator.create("NbvIndividual", list, fitness=creator.NbvFitnessMax)
-        _DEAP_TYPES = (creator.NbvIndividual,)
+            if not hasattr(creator, "NbvFitnessMax"):
+                creator.create("NbvFitnessMax", base.Fitness, weights=(1.0,))
+            if not hasattr(creator, "NbvIndividual"):
+                creator.create("NbvIndividual", list, fitness=creator.NbvFitnessMax)
+            _DEAP_TYPES = (creator.NbvIndividual,)
     return _DEAP_TYPES
 
 

@@ -11,8 +11,9 @@ import pytest
 from conftest import combine, grid_plane, write_toy_inputs
 
 from nbvplan.errors import InputError
-from nbvplan.io.checkpoint import CHECKPOINT_NAME, options_fields
+from nbvplan.io.checkpoint import CHECKPOINT_NAME, FILE, options_fields
 from nbvplan.io.frames import GeoOrigin, MeshFrame
+from nbvplan.io.prior import parse_ipp
 from nbvplan.optimize import EvolutionConfig
 from nbvplan.planning_scene import CanopyModel
 from nbvplan.runs.coverage import GroundOptions
@@ -78,6 +79,11 @@ def change(path: str, value, files):
     return lambda base: replace(base, path.split("."))
 
 
+def SEGMENTS(files):  # noqa: N802 (a value of VARIANTS, as the constants there)
+    """Search segments over the toy forest, so that the segment table's fields are used."""
+    return polygon_file(files / "segments.geojson", 0, 0, 20, 20)
+
+
 # Each field: (the context both runs share, beyond BASE; the changed value).
 VARIANTS = {
     "views": (None, 1),
@@ -115,8 +121,8 @@ VARIANTS = {
     "max_gsd_cm": (None, 11.0),
     "n_threads": (None, 1),
     "seed": (None, 1),
-    "segments": (None, lambda files: polygon_file(files / "segments.geojson", 0, 0, 20, 20)),
-    "ground_cells.cell_m": (None, 1.0),
+    "segments": (None, SEGMENTS),
+    "ground_cells.cell_m": ({"segments": SEGMENTS}, 1.0),
     "ground_cells.p_view": (None, 0.9),
     "prior.prior": (None, ipp(4, 16)),
     "prior.prior_rings_m": (None, (1.0, 2.0, 4.0, 8.0)),
@@ -160,17 +166,16 @@ def base_runs(inputs):
     return base_run
 
 
-@pytest.mark.parametrize("path", sorted(VARIANTS))
-def test_a_changed_field_changes_the_plan_and_is_refused_exactly_when_fingerprinted(
-        path, inputs, base_runs, tmp_path):
+def check_variant(path, context, value, fingerprinted, inputs, base_runs, tmp_path):
+    """The field at ``path`` changed to ``value`` (both runs in ``context``) changes plan.json
+    and is refused on resume exactly when ``fingerprinted``; else the resumed run ends with
+    the base's plan.json."""
     mesh, source, folder = inputs
-    context, value = VARIANTS[path]
     base, base_out, mesh = base_runs(context)
     options = change(path, value, folder)(base)
     assert options != base
     out = tmp_path / "variant"
     run_plan(mesh, source, options, out)
-    fingerprinted = path not in NOT_IN_FINGERPRINT
     plan_changed = (out / "plan.json").read_bytes() != (base_out / "plan.json").read_bytes()
     assert plan_changed == fingerprinted, f"{path}: plan.json changed: {plan_changed}"
     # The variant resumed in the base's folder: refused exactly when fingerprinted.
@@ -183,6 +188,86 @@ def test_a_changed_field_changes_the_plan_and_is_refused_exactly_when_fingerprin
     else:
         run_plan(mesh, source, options, resumed, resume=True)
         assert (resumed / "plan.json").read_bytes() == (base_out / "plan.json").read_bytes()
+    return base_out, out
+
+
+@pytest.mark.parametrize("path", sorted(VARIANTS))
+def test_a_changed_field_changes_the_plan_and_is_refused_exactly_when_fingerprinted(
+        path, inputs, base_runs, tmp_path):
+    context, value = VARIANTS[path]
+    base_out, out = check_variant(path, context, value, path not in NOT_IN_FINGERPRINT, inputs,
+                                  base_runs, tmp_path)
+    if path == "ground_cells.cell_m":  # used: it changes the segment table, not the plan
+        assert (out / "segments.csv").read_bytes() != (base_out / "segments.csv").read_bytes()
+
+
+NO_PRIOR = PriorOptions()
+# Fields of no effect in a configuration (each options class's fingerprint_values): (the
+# field, the context, the changed value). They resume, and the plan is the same.
+UNUSED_HERE = [
+    ("ground_cells.p_view", {"prior": NO_PRIOR}, 0.9),
+    ("prior.discount", {"prior": NO_PRIOR}, "alpha"),
+    ("ground_cells.p_view", {"prior.discount": "alpha"}, 0.9),
+    ("model.canopy_model.wall_slope_deg", {"model.ground": "auto", "mesh": "tents"}, 80.0),
+    ("model.canopy_model.min_canopy_m", {"model.ground": "auto"}, 5.0),
+]
+
+
+@pytest.mark.parametrize(("path", "context", "value"), UNUSED_HERE,
+                         ids=[f"{p}-{i}" for i, (p, _, _) in enumerate(UNUSED_HERE)])
+def test_a_field_of_no_effect_in_its_configuration_resumes(path, context, value, inputs,
+                                                           base_runs, tmp_path):
+    check_variant(path, context, value, False, inputs, base_runs, tmp_path)
+
+
+def write_raster_prior(path):
+    """A 1 m probability raster over the toy forest and 2 m around it, in its UTM zone."""
+    import rasterio
+    from rasterio.transform import Affine
+
+    easting, northing = ENU.map_from_local(np.array([[0.0, 20.0, 0.0]]))[0]
+    values = np.array([[float(c > 12) + 0.1 for c in range(24)] for _ in range(24)])
+    with rasterio.open(path, "w", driver="GTiff", width=24, height=24, count=1,
+                       dtype="float64", crs="EPSG:32632", nodata=None,
+                       transform=Affine(1.0, 0, easting - 2, 0, -1.0, northing + 2)) as out:
+        out.write(values, 1)
+    return path
+
+
+def test_the_same_files_named_otherwise_and_the_same_ipp_typed_otherwise_resume(
+        inputs, tmp_path, monkeypatch):
+    """Files count by their bytes, not by how their path is spelled; the IPP by its point."""
+    mesh, source, folder = inputs
+    files = tmp_path / "files"
+    files.mkdir()
+    polygon_file(files / "area.geojson", 0, 0, 14, 20)
+    write_raster_prior(files / "prior.tif")
+    shutil.copy(folder / "tents.ply", files / "ground.ply")  # a ground mesh
+    monkeypatch.chdir(files)
+
+    def options(spell, prior):
+        return dataclasses.replace(
+            BASE, search_area=SearchAreaOptions(path=spell("area.geojson")),
+            model=SceneModel(ground=str(spell("ground.ply")), canopy="slab"), prior=prior)
+
+    raster = PriorOptions(prior=str(files / "prior.tif"))
+    for prior, other_prior in ((raster, PriorOptions(prior="./prior.tif")),
+                               (BASE.prior, dataclasses.replace(BASE.prior, prior=BASE.prior.prior
+                                                                .replace(":", ": ")
+                                                                .replace(",", " , ")))):
+        out = tmp_path / f"plan_{prior.is_ipp}"
+        run_plan(mesh, source, options(lambda name: files / name, prior), out)
+        planned = (out / "plan.json").read_bytes()
+        # Relative, and ./ before the name: the same files, resumed (the run is complete).
+        for spell in (lambda name: name, lambda name: f"./{name}"):
+            run_plan(mesh, source, options(spell, other_prior), out, resume=True)
+            assert (out / "plan.json").read_bytes() == planned
+        # Another file's bytes are refused.
+        polygon_file(files / "area2.geojson", 0, 0, 13, 20)
+        with pytest.raises(InputError) as error:
+            run_plan(mesh, source, dataclasses.replace(options(str, prior), search_area=(
+                SearchAreaOptions(path="area2.geojson"))), out, resume=True)
+        assert error.value.field == "fingerprint"
 
 
 def test_a_checkpoint_of_the_older_format_is_refused_with_one_line(inputs, base_runs, tmp_path):
@@ -202,6 +287,16 @@ def test_a_checkpoint_of_the_older_format_is_refused_with_one_line(inputs, base_
 
 def test_the_fingerprint_is_every_field_but_the_declared_ones():
     record = BASE.fingerprint_options(16)
+    assert record["prior"]["prior"] == {"ipp_deg": list(parse_ipp(BASE.prior.prior))}
+    plain = PlanOptions().fingerprint_options(16)
+    assert plain["ground_cells"] == {} and "discount" not in plain["prior"]
+    assert "canopy_model" not in plain["model"]
+    files = PlanOptions(search_area=SearchAreaOptions(path="a.geojson"),
+                        model=SceneModel(ground="g.tif"),
+                        prior=PriorOptions(prior="p.tif")).fingerprint_options(16)
+    assert files["search_area"]["path"] == files["model"]["ground"] == FILE
+    assert files["prior"]["prior"] == FILE
+    record = dataclasses.replace(BASE, model=SLAB).fingerprint_options(16)
     assert "n_threads" not in record and "segments" not in record
     assert "cell_m" not in record["ground_cells"]
     assert set(record["evolution"]) == {f.name for f in dataclasses.fields(EvolutionConfig)}

@@ -123,6 +123,10 @@ def test_the_command_line_names_the_option_of_a_runs_field(toy, planned, tmp_pat
     one_line_error(run("export", planned.out_dir / "plan.json", "--format", "qgc", "--out",
                        tmp_path / "m.plan", "--home", "1,1"), "--home", "--mesh")
     one_line_error(run("report", planned.out_dir, "--out", tmp_path / "r.html"), "--mesh")
+    # a pose box off the mesh: the run's area_m is --area
+    one_line_error(run("plan", mesh, "--cameras", toy[1].path, "--origin", "47.37,8.54,410",
+                       "--views", 1, "--out", tmp_path / "far", "--area", "100,100,110,110"),
+                   "--area")
 
 
 def test_a_runs_messages_name_fields_and_the_command_line_names_their_options(toy, planned,

@@ -54,7 +54,7 @@ def option_name(field: str, renames: Mapping[str, str] | None = None) -> str:
     return "--" + name.replace("_", "-")
 
 
-RUN_FIELDS = frozenset({"out", "resume", "segments", "cell_m", "ground", "search_area",
+RUN_FIELDS = frozenset({"out", "resume", "segments", "cell_m", "ground", "search_area", "area_m",
                         "prior", "home_m", "max_flight_time_s", "separation_m", "altitude",
                         "fmt"})
 """The fields of the runs' options and arguments that their errors name (a run never names an

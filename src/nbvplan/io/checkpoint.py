@@ -10,8 +10,10 @@ would have drawn and ends with the same plan.
 
 The options count through :func:`options_record`: every field of a run's options tree (nested
 dataclasses), but those the run declares never change its result (threads, where the outputs
-go). A checkpoint records the format it was written in (:data:`FORMAT_VERSION`); one of an
-older format, whose fingerprint was computed otherwise, is refused rather than read.
+go), and those an options class declares of no effect in its present configuration or records
+otherwise (:data:`UNUSED`, :data:`FILE`: see :func:`options_record`). A checkpoint records
+the format it was written in (:data:`FORMAT_VERSION`); one of an older format, whose
+fingerprint was computed otherwise, is refused rather than read.
 """
 
 from __future__ import annotations
@@ -29,9 +31,10 @@ from nbvplan.errors import InputError
 from nbvplan.io.atomic import write_text_atomic
 
 CHECKPOINT_NAME = "checkpoint.json"
-FORMAT_VERSION = 2
-"""2: the options fingerprinted as their whole tree (:func:`options_record`); 1: a hand-kept
-list of keys, which left out some of the search's settings."""
+FORMAT_VERSION = 3
+"""3: the options tree less the fields of no effect as configured, files and the IPP by what
+they hold (:func:`options_record`); 2: the whole tree, paths as typed; 1: a hand-kept list of
+keys, which left out some of the search's settings."""
 _READ_CHUNK = 1 << 20
 
 
@@ -66,17 +69,32 @@ def input_fingerprint(command: str, inputs: Sequence[str | os.PathLike],
     return digest.hexdigest()
 
 
+UNUSED = object()
+"""What an options class's ``fingerprint_values`` gives a field that cannot change the result
+in the options' present configuration (a prior's settings without a prior): left out."""
+FILE = "(a file: counts by its bytes)"
+"""What the record holds for a field naming an input file, however the path is spelled: the
+file's bytes count through the run's input files, not its name."""
+
+
 def options_record(options: object, ignored: Collection[str] = ()) -> object:
     """``options`` as JSON types for :func:`input_fingerprint`: a dataclass as an object of
-    its fields (nested dataclasses the same way), tuples as lists, paths as text.
+    its fields (nested dataclasses the same way), tuples as lists, paths as :data:`FILE`.
     ``ignored``: the dotted paths of the fields left out (``"n_threads"``,
-    ``"ground_cells.cell_m"``), those that never change the result."""
-    return _record(options, frozenset(ignored), "")
+    ``"ground_cells.cell_m"``), those that never change the result.
+
+    A dataclass of the tree may declare, for its present values, a method
+    ``fingerprint_values()`` giving some fields (dotted paths below it) what the record holds
+    for them instead: :data:`UNUSED` (left out: its value cannot change the result, as the
+    slab's settings of a canopy that is not a slab), or another value (:data:`FILE` for a text
+    field naming a file, a parsed value for text that may be typed several ways). A path-valued
+    field must name one of the run's input files (its bytes count there)."""
+    return _record(options, frozenset(ignored), "", {})
 
 
 def options_fields(options: object, ignored: Collection[str] = ()) -> list[str]:
     """The dotted paths of the leaf fields of a dataclass tree (nested dataclasses opened),
-    less ``ignored``: what :func:`options_record` holds."""
+    less ``ignored``: what :func:`options_record` holds at most."""
     paths = []
     for item in dataclasses.fields(options):
         value = getattr(options, item.name)
@@ -91,14 +109,29 @@ def options_fields(options: object, ignored: Collection[str] = ()) -> list[str]:
     return paths
 
 
-def _record(value: object, ignored: frozenset[str], prefix: str) -> object:
+def _record(value: object, ignored: frozenset[str], prefix: str,
+            instead: Mapping[str, object]) -> object:
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {item.name: _record(getattr(value, item.name), ignored, f"{prefix}{item.name}.")
-                for item in dataclasses.fields(value) if prefix + item.name not in ignored}
+        declared = getattr(value, "fingerprint_values", None)
+        if declared is not None:
+            # The outer classes' declarations win: they see more of the configuration.
+            instead = {**{prefix + k: v for k, v in declared().items()}, **instead}
+        record = {}
+        for item in dataclasses.fields(value):
+            path = prefix + item.name
+            if path in ignored or instead.get(path, None) is UNUSED:
+                continue
+            record[item.name] = (_record(instead[path], ignored, path + ".", {})
+                                 if path in instead else
+                                 _record(getattr(value, item.name), ignored, path + ".",
+                                         instead))
+        return record
+    if isinstance(value, Mapping):
+        return {str(k): _record(v, ignored, prefix, {}) for k, v in value.items()}
     if isinstance(value, tuple | list):
-        return [_record(v, ignored, prefix) for v in value]
+        return [_record(v, ignored, prefix, {}) for v in value]
     if isinstance(value, os.PathLike):
-        return os.fspath(value)
+        return FILE
     if isinstance(value, np.generic):
         return value.item()
     if value is None or isinstance(value, bool | int | float | str):

@@ -26,6 +26,7 @@ from nbvplan.errors import InputError
 from nbvplan.ground import GroundModel, estimate_ground, ground_from_mesh
 from nbvplan.io.camera_sources import read_cameras
 from nbvplan.io.cameras import CameraFile, CameraRecord, GeoOrigin
+from nbvplan.io.checkpoint import FILE, UNUSED
 from nbvplan.io.frames import MeshFrame, as_frame, mesh_georeference
 from nbvplan.io.gis import SEGMENT_SUFFIXES, local_geometry, read_segments
 from nbvplan.io.mesh import load_scene
@@ -71,6 +72,15 @@ class SceneModel:
     def ground_file(self) -> Path | None:
         """The ground's file, when it is one."""
         return None if self.ground in ("none", "auto") else Path(self.ground)
+
+    def fingerprint_values(self) -> dict[str, object]:
+        """What the resume fingerprint holds instead (:func:`~nbvplan.io.checkpoint.
+        options_record`): a ground file by its bytes (an input file), not its name; no slab
+        settings for a canopy that is not the slab."""
+        values: dict[str, object] = {} if self.ground_file is None else {"ground": FILE}
+        if self.canopy != "slab":
+            values["canopy_model"] = UNUSED
+        return values
 
 
 def _check_ground_file(path: Path | None) -> None:

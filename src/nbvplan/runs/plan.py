@@ -24,7 +24,7 @@ from nbvplan.errors import InputError
 from nbvplan.fitness import FITNESS_KINDS
 from nbvplan.io.atomic import ensure_writable_dir
 from nbvplan.io.cameras import CameraFile, CameraRecord, write_camera_file
-from nbvplan.io.checkpoint import input_fingerprint, options_record
+from nbvplan.io.checkpoint import UNUSED, input_fingerprint, options_record
 from nbvplan.io.plan_file import plan_camera_file
 from nbvplan.optimize import EvolutionConfig, GenerationStats, SearchBounds
 from nbvplan.planner import PlannerConfig, default_bounds, plan_views
@@ -180,17 +180,33 @@ class PlanOptions:
 
     def fingerprint_options(self, table_grid: int | None = None) -> dict:
         """The options as the resume fingerprint holds them (:func:`options_record`): every
-        field but :data:`NOT_IN_FINGERPRINT`, with ``table_grid`` the grid the search uses
+        field but :data:`NOT_IN_FINGERPRINT` and those of no effect here
+        (:meth:`fingerprint_values`), with ``table_grid`` the grid the search uses
         (:meth:`PlannerConfig.search_table_grid`; None: exact), so that a grid given as the
         one the planner would choose is the same plan."""
         return options_record(dataclasses.replace(self, table_grid=table_grid),
                               NOT_IN_FINGERPRINT)
 
+    def fingerprint_values(self) -> dict[str, object]:
+        """For :func:`options_record`: ``p_view`` counts only where it weighs the prior
+        (:func:`prior_fingerprint_values`); the model's and the prior's own rules are
+        theirs."""
+        return prior_fingerprint_values(self.prior)
+
 
 NOT_IN_FINGERPRINT = frozenset({"n_threads", "segments", "ground_cells.cell_m"})
 """The fields of :class:`PlanOptions` (and :class:`~nbvplan.runs.select.SelectOptions`) that
 never change the plan, left out of the resume fingerprint: threads, and the segment table
-written beside the plan (its segments and cells). Every other field counts."""
+written beside the plan (its segments and cells: ``cell_m`` sizes only the table's cells,
+never the fitness, which counts vertices). Every other field counts, but where the options'
+``fingerprint_values`` leave one out for the configuration (:func:`options_record`)."""
+
+
+def prior_fingerprint_values(prior: PriorOptions) -> dict[str, object]:
+    """``ground_cells.p_view`` of no effect on the plan (left out of the fingerprint) unless
+    ``prior`` is discounted by detection (:attr:`PriorOptions.weighs_by_p_view`): without a
+    prior, or with ``alpha``, it shapes only the segment table."""
+    return {} if prior.weighs_by_p_view else {"ground_cells.p_view": UNUSED}
 
 
 class PlanListener:

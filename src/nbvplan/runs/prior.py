@@ -12,6 +12,7 @@ import numpy as np
 from nbvplan.checks import check_choice
 from nbvplan.errors import InputError
 from nbvplan.fitness import PRIOR_DISCOUNTS, PriorDiscount
+from nbvplan.io.checkpoint import FILE, UNUSED
 from nbvplan.io.frames import MeshFrame
 from nbvplan.io.prior import IPP_PREFIX, ipp_in_frame, parse_ipp, read_prior_raster
 from nbvplan.prior import RingPrior, check_rings, vertex_weights
@@ -61,6 +62,23 @@ class PriorOptions:
     @property
     def is_ipp(self) -> bool:
         return self.prior is not None and self.prior.strip().lower().startswith(IPP_PREFIX)
+
+    @property
+    def weighs_by_p_view(self) -> bool:
+        """Whether the POD model's ``p_view`` changes the plan: with a prior discounted by
+        ``detection`` only."""
+        return self.prior is not None and self.discount == "detection"
+
+    def fingerprint_values(self) -> dict[str, object]:
+        """What the resume fingerprint holds instead (:func:`~nbvplan.io.checkpoint.
+        options_record`): the IPP as its parsed point (however typed), a raster by its bytes
+        (an input file), not its name; no discount without a prior."""
+        if self.prior is None:
+            return {"discount": UNUSED}
+        if self.is_ipp:
+            lat, lon = parse_ipp(self.prior)
+            return {"prior": {"ipp_deg": [lat, lon]}}
+        return {"prior": FILE}
 
     @property
     def raster(self) -> Path | None:

@@ -47,6 +47,7 @@ from nbvplan.runs.plan import (
     NOT_IN_FINGERPRINT,
     PlanListener,
     input_files,
+    prior_fingerprint_values,
     source_fingerprint_options,
     write_plan_outputs,
 )
@@ -90,6 +91,11 @@ class SelectOptions:
         gsd_limit_m(self.max_gsd_cm)
         if self.n_threads is not None:
             check_integer("n_threads", self.n_threads, 1)
+
+    def fingerprint_values(self) -> dict[str, object]:
+        """For :func:`~nbvplan.io.checkpoint.options_record`: as ``plan``'s
+        (:func:`~nbvplan.runs.plan.prior_fingerprint_values`)."""
+        return prior_fingerprint_values(self.prior)
 
 
 @dataclass(frozen=True)
