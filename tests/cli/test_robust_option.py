@@ -37,6 +37,8 @@ def test_simulate_compares_robust_and_plain_plans(tmp_path):
     assert result.exit_code == 0, result.output
     summary = (out / "summary.md").read_text()
     assert "| visibility-robust |" in summary and "Plain against robust" in summary
+    # The study's own document speaks of the errors, not of the option that set them.
+    assert "pose errors of 2 m and 1.5 degrees, 2 copies" in summary
     assert "| visibility | 1 |" in summary
     data = json.loads((out / "results.json").read_text())
     assert data["config"]["robust"] == [2.0, 1.5] and data["config"]["robust_copies"] == 2

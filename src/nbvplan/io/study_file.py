@@ -396,9 +396,9 @@ def _robust_table(config: StudyConfig, results: Sequence[RunResult]) -> list[str
     planned and, with pose noise, as flown; and planning time."""
     sigma_m, sigma_deg = config.robust
     flown = config.pose_noise is not None
-    header = (f"Plain against robust plans (`--robust {sigma_m:g},{sigma_deg:g}`, "
-              f"{config.robust_copies} copies): targets seen after N added views, mean over "
-              "runs")
+    header = (f"Plain against robust plans (pose errors of {sigma_m:g} m and {sigma_deg:g} "
+              f"degrees, {config.robust_copies} copies): targets seen after N added views, "
+              "mean over runs")
     if flown:
         header += (f", as planned and as flown with pose errors of {config.pose_noise[0]:g} m "
                    f"and {config.pose_noise[1]:g} degrees; robust - plain as flown: mean "
