@@ -83,13 +83,6 @@ class SceneModel:
         return values
 
 
-def _check_ground_file(path: Path | None) -> None:
-    """A ground file that is not there is the ground field's error (not the file's)."""
-    if path is not None and not path.is_file():
-        raise InputError("", "ground", f"{path}: no such file (give none, auto, a DTM "
-                         "GeoTIFF or a ground mesh)")
-
-
 def read_ground(model: SceneModel, scene: Scene, mesh_path: Path,
                 frame: MeshFrame | None = None) -> GroundModel | None:
     """The ground model ``model`` asks for, in the mesh's frame.
@@ -103,8 +96,7 @@ def read_ground(model: SceneModel, scene: Scene, mesh_path: Path,
         return None
     if model.ground == "auto":
         return estimate_ground(scene.vertices_m, scene.faces)
-    path = model.ground_file
-    _check_ground_file(path)
+    path = model.ground_file  # there: load_planning_inputs checked it
     if path.suffix.lower() in RASTER_SUFFIXES:
         frame = frame if frame is not None else mesh_georeference(mesh_path)
         if frame is None or frame.is_enu:
@@ -235,7 +227,11 @@ def load_planning_inputs(mesh: Path, cameras: CameraSource,
     camera_file = read_camera_source(cameras, frame=mesh_frame(mesh, cameras))
     frame = camera_file.frame
     scene = load_scene(mesh)
-    _check_ground_file(model.ground_file)
+    # A ground file that is not there is the ground field's error (not the file's): checked
+    # before the try, which names the file for what reading it finds.
+    if model.ground_file is not None and not model.ground_file.is_file():
+        raise InputError("", "ground", f"{model.ground_file}: no such file (give none, auto, "
+                         "a DTM GeoTIFF or a ground mesh)")
     try:
         ground = read_ground(model, scene, mesh, frame)
         if ground is None:
