@@ -46,8 +46,7 @@ def write_study_figures(out_dir: Path, config: StudyConfig, results: Sequence[Ru
     extent = headline_extent_px(config)
     figures = {extent: "targets_seen.png"} | ({} if extent == 1 else {1: "targets_seen_1px.png"})
     for criterion, name in figures.items():
-        seen = {m: np.array([r.methods[m].targets_seen if criterion == 1 else
-                             r.methods[m].targets_detected[criterion] for r in results])
+        seen = {m: np.array([r.methods[m].detected(criterion) for r in results])
                 for m in methods}
         verb, rule = (("seen", "by at least one camera") if criterion == 1 else
                       ("detected", f"with {criterion} px along their longest visible extent"))

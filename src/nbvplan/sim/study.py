@@ -303,6 +303,12 @@ class MethodResult:
     true forest (:func:`flyable_views`); with ``StudyConfig.flyable_only`` they detect
     nothing: their rows of ``pixels_per_camera`` and ``extents_per_camera`` are zeros."""
 
+    def detected(self, extent_px: int) -> tuple[int, ...]:
+        """Targets detected after 0..V added views at ``extent_px`` pixels along their longest
+        visible extent: ``targets_seen`` at 1 (the paper's rule), else ``targets_detected``
+        (one of the study's ``detect_extent_px``)."""
+        return self.targets_seen if extent_px == 1 else self.targets_detected[extent_px]
+
 
 @dataclass(frozen=True)
 class RunResult:
@@ -655,9 +661,7 @@ def summarize(results: Sequence[RunResult], checkpoints: Sequence[int] = (0, 5, 
     if not results:
         return summary
     for method in results[0].methods:
-        table = np.array([r.methods[method].targets_seen if extent_px == 1
-                          else r.methods[method].targets_detected[extent_px]
-                          for r in results])
+        table = np.array([r.methods[method].detected(extent_px) for r in results])
         summary[method] = {v: (float(table[:, v].mean()), int(table[:, v].min()),
                                int(table[:, v].max()))
                            for v in checkpoints if v < table.shape[1]}
