@@ -39,8 +39,14 @@ from nbvplan.fitness import VisibilityWeights
 from nbvplan.optimize import EvolutionConfig
 from nbvplan.planner import default_bounds
 from nbvplan.search_scoring import cameras_of
-from nbvplan.sim.ceiling import CeilingConfig, counts_after, greedy_picks, safe_poses
-from nbvplan.sim.forest import Posture, initial_nadir_cameras, lay_body, redraw_targets
+from nbvplan.sim.ceiling import (
+    CeilingConfig,
+    counts_after,
+    greedy_picks,
+    informed_knowledge,
+    safe_poses,
+)
+from nbvplan.sim.forest import Posture, initial_nadir_cameras, lay_body
 from nbvplan.sim.render import detect_targets
 
 VIEWS = 20
@@ -97,15 +103,9 @@ def band(run: int) -> None:
     in_band = xyz[:, 2] >= floor - 1e-6
     _, initial_extents = detect_targets(forest, initial, 1.0, with_extents=True)
     _, extents = detect_targets(forest, poses, 1.0, with_extents=True)
-    # The informed reference's knowledge, as nbvplan.sim.ceiling gathers it.
-    redrawn, redrawn_before = [], []
-    for draw in rng.spawn(ceiling.informed_draws):
-        alternative = redraw_targets(forest, draw)
-        _, first = detect_targets(alternative, initial, ceiling.informed_scale, True)
-        _, seen = detect_targets(alternative, poses, ceiling.informed_scale, True)
-        redrawn.append(seen >= ceiling.informed_scale)
-        redrawn_before.append(first.max(axis=0, initial=0.0) >= ceiling.informed_scale)
-    informed_detects, informed_before = np.hstack(redrawn), np.concatenate(redrawn_before)
+    # The informed reference's knowledge, at 1 px as the study's (1, 4) ceiling takes it.
+    informed_detects, informed_before = informed_knowledge(forest, initial, poses, rng,
+                                                           ceiling, 1.0, 1)
     already = initial_extents.max(axis=0, initial=0.0) >= 4
     detected = extents >= 4
     out = {"run": run, "poses_in_band": int(in_band.sum())}

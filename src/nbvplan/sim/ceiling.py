@@ -194,8 +194,9 @@ def forest_ceiling(forest: Forest, initial: Sequence[Camera], bounds: SearchBoun
     poses, drawn = safe_poses(forest, bounds, config.n_poses, intrinsics, pose_rng, config)
     _, initial_extents = detect_targets(forest, initial, resolution_scale, with_extents=True)
     _, extents = detect_targets(forest, poses, resolution_scale, with_extents=True)
-    informed_order = _informed_picks(forest, initial, poses, views, target_rng, config,
-                                     resolution_scale, min(extents_px))
+    informed_order = greedy_picks(*informed_knowledge(forest, initial, poses, target_rng,
+                                                      config, resolution_scale,
+                                                      min(extents_px)), views)
     ceiling, oracle, informed = {}, {}, {}
     for extent in extents_px:
         already = initial_extents.max(axis=0, initial=0.0) >= extent
@@ -208,12 +209,15 @@ def forest_ceiling(forest: Forest, initial: Sequence[Camera], bounds: SearchBoun
                          informed=informed, seconds=time.perf_counter() - start)
 
 
-def _informed_picks(forest: Forest, initial: Sequence[Camera], poses: Sequence[Camera],
-                    views: int, rng: np.random.Generator, config: CeilingConfig,
-                    resolution_scale: float, extent_px: int) -> list[int]:
-    """The informed reference's picks: a greedy on the expected count of targets newly
-    detected over ``informed_draws`` redrawings of the targets (each redrawn target weighs
-    1 / draws), at ``extent_px`` and ``informed_scale`` of the study's resolution."""
+def informed_knowledge(forest: Forest, initial: Sequence[Camera], poses: Sequence[Camera],
+                       rng: np.random.Generator, config: CeilingConfig,
+                       resolution_scale: float, extent_px: int
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """What the informed reference knows: over ``informed_draws`` redrawings of the targets,
+    at ``extent_px`` and ``informed_scale`` of the study's resolution, (P, D x T) bool, which
+    redrawn target each pose detects, and (D x T,) bool, which the initial cameras already
+    detect. Its picks are :func:`greedy_picks` on them: the expected count of targets newly
+    detected (each redrawn target weighs 1 / draws)."""
     scale = resolution_scale * config.informed_scale
     # The criterion in the coarser render's pixels: extents shrink with the resolution.
     threshold = extent_px * config.informed_scale
@@ -224,9 +228,8 @@ def _informed_picks(forest: Forest, initial: Sequence[Camera], poses: Sequence[C
         _, seen = detect_targets(alternative, poses, scale, with_extents=True)
         blocks.append(seen >= threshold)
         already.append(first.max(axis=0, initial=0.0) >= threshold)
-    detected = np.hstack(blocks)
-    return greedy_picks(detected, np.concatenate(already), views)
+    return np.hstack(blocks), np.concatenate(already)
 
 
 __all__ = ["CeilingConfig", "CeilingResult", "MIN_CEILING_POSES", "counts_after",
-           "forest_ceiling", "greedy_picks", "safe_poses"]
+           "forest_ceiling", "greedy_picks", "informed_knowledge", "safe_poses"]
