@@ -16,13 +16,19 @@ here is that study's forest r), each printing one JSON line per forest:
   400 probe bodies (4 draws of 100, the study's shape) laid uniformly over the area's
   estimated ground, a greedy on the expected probes newly detected on the planning scene, its
   picks judged on the true forest.
+- ``porous RUN``: J_v's greedy (soft sightings) over 3000 candidate poses on the
+  reconstruction's ground, its canopy read as the opaque slab, as porous
+  (:mod:`nbvplan.porous_canopy`: one extinction, or one per cell from the nadir photos' gap
+  fraction) and with the optics of an understory no photo shows; each reading's picks judged
+  on the true forest at 4 px, beside the study's own J_v and the ring on that forest.
 
 Usage: python benchmarks/forest_levers.py levers firstsight 0 1 2
        python benchmarks/forest_levers.py band 0
        python benchmarks/forest_levers.py bodies 0
+       python benchmarks/forest_levers.py porous 0
 
 Cost (2 shared cores, one process per forest): levers 6-25 s per plan; band and bodies about
-1300 s per forest.
+1300 s per forest; porous about 70 s per forest.
 """
 
 from __future__ import annotations
@@ -172,19 +178,150 @@ def bodies(run: int, n_candidates: int = 3000, n_draws: int = 4, n_probes: int =
                       "seconds": seconds}), flush=True)
 
 
+def _visibility_rows(cameras, points, see) -> np.ndarray:
+    """(C, P) float32: ``see(centre, points_in_image)`` (a 0..1 chance each) per camera."""
+    rows = np.zeros((len(cameras), len(points)), dtype=np.float32)
+    for c, camera in enumerate(cameras):
+        mask = camera.in_image(points)
+        if mask.any():
+            rows[c, mask] = see(camera.center_w, points[mask])
+    return rows
+
+
+def _soft_greedy(rows: np.ndarray, before: np.ndarray, views: int) -> list[int]:
+    """J_v's greedy with soft sightings: each pick maximises sum_i alpha(m_i) v_ci over the
+    region, then m_i += v_ci (expected view counts)."""
+    weights = VisibilityWeights()
+    counts = before.astype(np.float64).copy()
+    picks: list[int] = []
+    for _ in range(views):
+        gains = rows @ weights.alpha(counts).astype(np.float32)
+        gains[picks] = -1.0
+        pick = int(np.argmax(gains))
+        picks.append(pick)
+        counts += rows[pick]
+    return picks
+
+
+SHRUB_COVER = 0.25
+"""The understory's cover the optics assume: the middle of the 10-40 % shrub-layer cover of
+temperate forests (the same source our generator's default cites)."""
+STEM_DIAMETER_M = 0.3
+
+
+def _stems_per_m2(canopy) -> float:
+    """Stems per square metre read from the canopy height model: treetops as its local maxima
+    within 1.5 m (individual tree detection by a fixed window)."""
+    from nbvplan.ground import max_filter
+
+    chm = np.nan_to_num(canopy.top_m - canopy.ground_m, nan=0.0)
+    tops = (chm >= 1.5) & (chm >= max_filter(chm, 3))
+    known = np.isfinite(canopy.ground_m)
+    return float(tops.sum()) / (known.sum() * canopy.cell_m ** 2)
+
+
+def _understory_optics(canopy, stems_per_m2: float):
+    """The transmission of what no nadir photo shows, between the ground and the crowns: an
+    understory layer of cover ``SHRUB_COVER`` (a turbid layer: (1 - cover)^(1 / sin e) at
+    elevation e) and trunks of ``STEM_DIAMETER_M`` at the stem density read from the crowns
+    (a Poisson forest: exp(-n d L) over the horizontal run L below the crown base)."""
+    depth_per_rise = -np.log1p(-SHRUB_COVER)
+
+    def transmission(origin, targets):
+        origin = np.broadcast_to(origin, targets.shape)
+        d = origin - targets
+        horizontal = np.hypot(d[:, 0], d[:, 1])
+        rise = np.maximum(d[:, 2], 1e-6)
+        sin_e = rise / np.hypot(horizontal, rise)
+        i = np.clip(np.rint((targets[:, 0] - canopy.origin_m[0]) / canopy.cell_m).astype(int),
+                    0, canopy.top_m.shape[1] - 1)
+        j = np.clip(np.rint((targets[:, 1] - canopy.origin_m[1]) / canopy.cell_m).astype(int),
+                    0, canopy.top_m.shape[0] - 1)
+        crown_base = np.nan_to_num(canopy.base_m[j, i] - canopy.ground_m[j, i], nan=0.0)
+        run = np.minimum(horizontal, np.minimum(crown_base, rise) * horizontal / rise)
+        return np.exp(-depth_per_rise / sin_e - stems_per_m2 * STEM_DIAMETER_M * run)
+
+    return transmission
+
+
+def porous(run: int, n_candidates: int = 3000) -> None:
+    """J_v's greedy over fixed candidates on the reconstruction's ground, the canopy read three
+    ways: the opaque slab (the planner's model), porous with one extinction, porous with the
+    extinction per cell from the nadir photos' gap fraction; the picks judged on the truth.
+    Beside them, the study's own J_v (the search, all vertices) and the ring on this forest."""
+    import shapely
+
+    from nbvplan.ground import estimate_ground
+    from nbvplan.planning_scene import CanopyModel, planning_scene
+    from nbvplan.porous_canopy import extinction_from_gap_fraction, porous_canopy
+    from nbvplan.scene import Scene
+    from nbvplan.sim.reconstruction import nadir_gap_fraction, reconstruct
+
+    forest, intrinsics, initial, area = study_forest(run)
+    start = time.perf_counter()
+    recon = reconstruct(forest.scene, initial)
+    mesh = Scene.from_arrays(recon.vertices_m, recon.faces)
+    ground = estimate_ground(recon.vertices_m, recon.faces)
+    slab = planning_scene(mesh, ground, CanopyModel()).scene
+    bounds = default_bounds(slab, ground=ground, margin_m=STUDY.area_margin_m,
+                            search_area=area, pitch_range_deg=STUDY.pitch_range_deg)
+    rng = np.random.default_rng(777 + run)
+    candidates = cameras_of(bounds.repair(bounds.sample(n_candidates, rng)), intrinsics, bounds)
+    points = ground.mesh()[0]
+    points = points[shapely.intersects_xy(area, points[:, 0], points[:, 1])]
+    one_k = porous_canopy(mesh, ground)
+    gap = nadir_gap_fraction(forest.scene, initial, ground)
+    per_cell = porous_canopy(mesh, ground, extinction_per_m=extinction_from_gap_fraction(
+        gap, one_k.thickness_m()))
+    stems = _stems_per_m2(one_k)
+    under = _understory_optics(one_k, stems)
+    readings = {
+        "opaque": lambda o, t: ~slab.segments_occluded(o, t),
+        "opaque_under": lambda o, t: ~slab.segments_occluded(o, t) * under(o, t),
+        "gap_under": lambda o, t: per_cell.transmission(o, t) * under(o, t),
+        "porous_k2": one_k.transmission,
+        "porous_k05": porous_canopy(mesh, ground, extinction_per_m=0.5).transmission,
+        "porous_gap": per_cell.transmission,
+    }
+    _, initial_extents = detect_targets(forest, initial, 1.0, with_extents=True)
+    already = initial_extents.max(axis=0, initial=0.0) >= 4
+    out = {"run": run, "points": len(points), "candidates": len(candidates),
+           "stems_per_ha": stems * 1e4,
+           "gap_fraction_median": float(np.nanmedian(gap[one_k.thickness_m() > 0]))}
+    for name, see in readings.items():
+        t0 = time.perf_counter()
+        rows = _visibility_rows(candidates, points, see)
+        before = _visibility_rows(initial, points, see).sum(axis=0)
+        picks = _soft_greedy(rows, before, VIEWS)
+        _, extents = detect_targets(forest, [candidates[i] for i in picks], 1.0,
+                                    with_extents=True)
+        out[name] = {"true_4px": counts_after(extents >= 4, already, list(range(VIEWS)), VIEWS),
+                     "ground_seen_before": float(np.minimum(before, 1).mean()),
+                     "seconds": time.perf_counter() - t0}
+    config = dataclasses.replace(STUDY, methods=("visibility", "perimeter-ring"),
+                                 models=("reconstruction",), detect_extent_px=(4,))
+    result = study.run_once(config, run, n_threads=1)
+    for name, method in result.methods.items():
+        out[name] = {"true_4px": list(method.targets_detected[4])}
+    out["seconds"] = time.perf_counter() - start
+    print(json.dumps(out), flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="experiment", required=True)
     lever = sub.add_parser("levers")
     lever.add_argument("variant", choices=("firstsight", "search4x", "pitch10"))
     lever.add_argument("runs", type=int, nargs="+")
-    for name in ("band", "bodies"):
+    for name in ("band", "bodies", "porous"):
         sub.add_parser(name).add_argument("run", type=int)
     args = parser.parse_args()
     if args.experiment == "levers":
         levers(args.variant, args.runs)
     elif args.experiment == "band":
         band(args.run)
+    elif args.experiment == "porous":
+        porous(args.run)
     else:
         bodies(args.run)
 

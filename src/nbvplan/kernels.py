@@ -1,4 +1,6 @@
-"""Fused per-vertex kernels (Numba) for scoring candidate cameras from the depth table.
+"""Fused per-vertex kernels (Numba) for scoring candidate cameras from the depth table, and
+the marching kernel of the porous canopy (:func:`canopy_optical_depth`, for
+:mod:`nbvplan.porous_canopy`).
 
 Measured reason (benchmarks/plan_speed.py): scoring a candidate from a direction table in numpy
 costs ~6 ms for 26k vertices in view, almost all of it memory traffic between a dozen array
@@ -257,6 +259,56 @@ def _one_camera(p, points, subset_index, table_rows, cell_start, cell_stop, cell
                 total += _gain(kind, subset_index[row], ox, oy, oz, rotation, alpha, weight,
                                information, log_det, focal, eps)
     return total
+
+
+@njit(cache=True, nogil=True, fastmath=False)
+def canopy_optical_depth(origins, targets, origin_x, origin_y, cell, base, top, extinction,
+                         ground, step, ground_tolerance, end_skip):  # pragma: no cover
+    """Optical depth of a 2.5D porous canopy along N segments, into an (N,) float64 array.
+
+    Parameters
+    ----------
+    origins, targets : (N, 3) float64 segment ends (camera, then the point looked at), metres
+    origin_x, origin_y : position of grid sample (0, 0), metres; cell : sample spacing, metres
+    base, top : (ny, nx) float64 the canopy's volume in each cell, from ``base`` up to ``top``
+        (metres; base >= top where there is none)
+    extinction : (ny, nx) float64 extinction coefficient k inside the volume, 1 / metres
+    ground : (ny, nx) float64 ground heights, NaN unknown: a sample more than
+        ``ground_tolerance`` below it, farther than ``end_skip`` from the target, is in the
+        ground, and the segment blocked (optical depth inf)
+    step : marching step along the segment, metres
+
+    The segment is sampled at the midpoints of ceil(length / step) equal pieces; each sample
+    looks up its nearest grid cell (outside the grid: nothing there) and adds k * piece where
+    it lies inside the volume. Beer-Lambert then gives the transmission exp(-depth).
+    """
+    n = origins.shape[0]
+    ny, nx = top.shape
+    out = np.zeros(n)
+    for r in range(n):
+        dx = targets[r, 0] - origins[r, 0]
+        dy = targets[r, 1] - origins[r, 1]
+        dz = targets[r, 2] - origins[r, 2]
+        length = math.sqrt(dx * dx + dy * dy + dz * dz)
+        pieces = max(1, int(math.ceil(length / step)))
+        piece = length / pieces
+        depth = 0.0
+        for k in range(pieces):
+            s = (k + 0.5) / pieces
+            x = origins[r, 0] + s * dx
+            y = origins[r, 1] + s * dy
+            z = origins[r, 2] + s * dz
+            i = int(math.floor((x - origin_x) / cell + 0.5))
+            j = int(math.floor((y - origin_y) / cell + 0.5))
+            if i < 0 or j < 0 or i >= nx or j >= ny:
+                continue
+            if (1.0 - s) * length > end_skip and z < ground[j, i] - ground_tolerance:
+                depth = math.inf
+                break
+            if base[j, i] < z < top[j, i]:
+                depth += extinction[j, i] * piece
+        out[r] = depth
+    return out
 
 
 def warm_up() -> None:

@@ -46,7 +46,7 @@ import numpy as np
 from nbvplan.camera import Camera
 from nbvplan.checks import check_integer, check_number
 from nbvplan.errors import InputError
-from nbvplan.ground import MAX_GRID_CELLS, enclosed, fill_holes, heightfield_mesh
+from nbvplan.ground import MAX_GRID_CELLS, GroundModel, enclosed, fill_holes, heightfield_mesh
 from nbvplan.scene import Scene
 from nbvplan.visibility import single_threaded_blas
 
@@ -176,6 +176,71 @@ def reconstruct(scene: Scene, cameras: Sequence[Camera],
     return Reconstruction(vertices_m=vertices, faces=faces, origin_m=origin, cell_m=cell,
                           heights_m=heights, filled=filled, n_rays=n_rays,
                           n_points=int(keep.sum()))
+
+
+DEFAULT_GAP_WINDOW_M = 2.5
+"""Side of the square over which :func:`nadir_gap_fraction` pools its rays, metres: a crown's
+scale, wide enough that the rays of the 36-camera grid through it number in the hundreds."""
+
+
+def nadir_gap_fraction(scene: Scene, cameras: Sequence[Camera], ground: GroundModel,
+                       window_m: float = DEFAULT_GAP_WINDOW_M,
+                       pixel_stride: int = DEFAULT_PIXEL_STRIDE,
+                       ground_band_m: float = 0.5) -> np.ndarray:
+    """(ny, nx) float64 on ``ground``'s grid: the share of the photos' rays aimed at each
+    ground cell that reached the ground; NaN where no ray was aimed.
+
+    What a canopy-cover survey reads from the first flight (the gap fraction): every
+    ``pixel_stride``-th pixel's first hit (the depth its photo's dense matching gives it) either
+    lies within ``ground_band_m`` of the ground model (the ray reached the ground) or above it
+    (foliage stopped it); the ray is counted at the cell where it meets the ground (continued
+    through the foliage to the ground height beneath its hit), pooled over the
+    ``window_m`` square about each cell.
+
+    Parameters
+    ----------
+    scene : the true scene the photos were taken of; cameras : the photos (looking down)
+    ground : the ground model estimated from the reconstruction (mesh frame)
+    window_m : in [cell, 100]; pixel_stride : in [1, 1000]; ground_band_m : in [0, 10]
+    """
+    window = check_number("window_m", window_m, ground.cell_m, 100.0)
+    band = check_number("ground_band_m", ground_band_m, 0.0, 10.0)
+    stride = check_integer("pixel_stride", pixel_stride, 1, 1000)
+    with single_threaded_blas():
+        points, camera_ids, _ = _first_hits(scene, list(cameras), stride)
+    centres = np.array([c.center_w for c in cameras])[camera_ids]
+    under = ground.height_at(points[:, :2])
+    known = np.isfinite(under)
+    points, centres, under = points[known], centres[known], under[known]
+    reached = points[:, 2] - under <= band
+    direction = points - centres
+    with np.errstate(divide="ignore", invalid="ignore"):
+        run = np.where(direction[:, 2] < 0, (under - points[:, 2]) / direction[:, 2], 0.0)
+    aimed = points[:, :2] + run[:, None] * direction[:, :2]
+    ny, nx = ground.shape
+    i = np.rint((aimed[:, 0] - ground.origin_m[0]) / ground.cell_m).astype(np.int64)
+    j = np.rint((aimed[:, 1] - ground.origin_m[1]) / ground.cell_m).astype(np.int64)
+    inside = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
+    flat = j[inside] * nx + i[inside]
+    total = np.bincount(flat, minlength=nx * ny).reshape(ny, nx).astype(np.float64)
+    hits = np.bincount(flat, weights=reached[inside], minlength=nx * ny).reshape(ny, nx)
+    radius = int(round(window / ground.cell_m / 2))
+    total, hits = _box_sum(total, radius), _box_sum(hits, radius)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(total > 0, hits / total, np.nan)
+
+
+def _box_sum(grid: np.ndarray, radius: int) -> np.ndarray:
+    """(ny, nx): the sum over the (2 radius + 1)^2 square about each cell (zero beyond)."""
+    padded = np.pad(grid, radius + 1)
+    summed = padded.cumsum(axis=0).cumsum(axis=1)
+    size = 2 * radius + 1
+    ny, nx = grid.shape
+    a = summed[size:size + ny, size:size + nx]
+    b = summed[:ny, size:size + nx]
+    c = summed[size:size + ny, :nx]
+    d = summed[:ny, :nx]
+    return a - b - c + d
 
 
 def strided_pixels(width_px: int, height_px: int, stride: int) -> np.ndarray:
