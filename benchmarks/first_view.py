@@ -32,6 +32,7 @@ import json, sys, time
 start = time.perf_counter()
 from pathlib import Path
 from nbvplan.runs.inputs import CameraSource
+from nbvplan.planner_config import PlannerConfig
 from nbvplan.runs.plan import PlanListener, PlanOptions, run_plan
 imported = time.perf_counter()
 marks = {}
@@ -43,7 +44,7 @@ class Listener(PlanListener):
         marks["last"] = time.perf_counter()
 folder = Path(sys.argv[1])
 views, seed, threads = (int(v) for v in sys.argv[2:5])
-options = PlanOptions(views=views, seed=seed, n_threads=threads)
+options = PlanOptions(views=views, seed=seed, planner=PlannerConfig(n_threads=threads))
 run_plan(folder / "scene.ply", CameraSource(folder / "cameras.json"), options, folder / "plan",
          listener=Listener())
 print(json.dumps({"import_s": imported - start, "load_s": marks["loaded"] - imported,

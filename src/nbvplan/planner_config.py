@@ -27,6 +27,17 @@ MAX_GSD_M = 1000.0
 """Largest accepted resolution rule, metres per pixel (beyond it the rule is a unit mistake,
 not a limit)."""
 
+
+
+def check_max_gsd_m(value: float | None) -> float | None:
+    """A resolution rule (:attr:`PlannerConfig.max_gsd_m`, metres per pixel) checked: None
+    (off), or in (0, :data:`MAX_GSD_M`]; the one check of every options class that holds
+    one."""
+    if value is None:
+        return None
+    return check_number("max_gsd_m", value, 0.0, MAX_GSD_M, low_open=True)
+
+
 DEFAULT_ROBUST_COPIES = 8
 """Perturbed copies a robust search scores each candidate on (``PlannerConfig.robust``)."""
 
@@ -88,8 +99,7 @@ class PlannerConfig:
 
     def __post_init__(self) -> None:
         check_choice("fitness", self.fitness, FITNESS_KINDS)
-        if self.max_gsd_m is not None:
-            check_number("max_gsd_m", self.max_gsd_m, 0.0, MAX_GSD_M, low_open=True)
+        check_max_gsd_m(self.max_gsd_m)
         check_number("segment_epsilon", self.segment_epsilon, 0.0, 0.1, low_open=True,
                      high_open=True)
         for name, low, high in (("finalists", 1, 10_000), ("exact_finalists", 1, 10_000),
@@ -109,6 +119,12 @@ class PlannerConfig:
         if self.exact:
             return None
         return table_grid_for(scene, bounds) if self.table_grid is None else self.table_grid
+
+
+SEARCH_FIELDS = ("evolution", "exact", "table_grid", "finalists", "exact_finalists",
+                 "search_vertices", "robust", "robust_copies")
+"""The fields of :class:`PlannerConfig` only the evolutionary search reads; brute force
+(:func:`nbvplan.planner.select_views`) ignores them."""
 
 
 @dataclass(frozen=True)
@@ -168,4 +184,4 @@ class Plan:
 
 
 __all__ = ["DEFAULT_ROBUST_COPIES", "DEFAULT_SEARCH_VERTICES", "MAX_GSD_M", "Plan",
-           "PlannedView", "PlannerConfig"]
+           "PlannedView", "PlannerConfig", "SEARCH_FIELDS", "check_max_gsd_m"]

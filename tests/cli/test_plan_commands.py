@@ -225,16 +225,18 @@ def test_select_leaves_out_candidates_that_are_placed_already(inputs, tmp_path):
 
 
 def test_table_grid_reaches_the_planner_and_the_fingerprint(inputs, tmp_path):
+    from nbvplan.planner_config import PlannerConfig
     from nbvplan.runs.plan import PlanOptions
 
     options = PlanOptions()
     assert options.planner_config().table_grid is None  # the planner chooses
     # The fingerprint holds the grid the search uses, so that a 16-bin checkpoint is never
     # continued with 32, and giving the grid the planner chooses is the same plan.
-    assert options.fingerprint_options(16)["table_grid"] == 16
-    assert options.fingerprint_options(None)["table_grid"] is None  # --exact: no table
-    assert PlanOptions(table_grid=32).fingerprint_options(32) == options.fingerprint_options(32)
-    assert PlanOptions(table_grid=32).planner_config().table_grid == 32
+    assert options.fingerprint_options(16)["planner"]["table_grid"] == 16
+    assert options.fingerprint_options(None)["planner"]["table_grid"] is None  # no table
+    given = PlanOptions(planner=PlannerConfig(table_grid=32))
+    assert given.fingerprint_options(32) == options.fingerprint_options(32)
+    assert given.planner_config().table_grid == 32
     mesh, cams = inputs
     out = tmp_path / "out"
     first = run("plan", mesh, "--cameras", cams, "--views", 1, "--out", out, "--table-grid", 8,

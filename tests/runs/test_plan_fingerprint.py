@@ -1,4 +1,5 @@
-"""The resume fingerprint is the options tree: each field of ``PlanOptions`` changed in turn
+"""The resume fingerprint is the options tree: each field of ``PlanOptions`` (the planner's
+settings and the pose box's nested in it) changed in turn
 changes plan.json exactly where the fingerprint holds the field, and resume refuses exactly
 those changes. Runs are called directly (no command line), 2 views on the toy forest."""
 
@@ -11,15 +12,19 @@ import pytest
 from conftest import combine, grid_plane, write_toy_inputs
 
 from nbvplan.errors import InputError
-from nbvplan.io.checkpoint import CHECKPOINT_NAME, FILE, options_fields
+from nbvplan.fitness import PriorDiscount
+from nbvplan.io.checkpoint import CHECKPOINT_NAME, FILE, options_fields, options_record
 from nbvplan.io.frames import GeoOrigin, MeshFrame
 from nbvplan.io.prior import parse_ipp
 from nbvplan.optimize import EvolutionConfig
+from nbvplan.planner_config import PlannerConfig
 from nbvplan.planning_scene import CanopyModel
+from nbvplan.pose_box import PoseBoxOptions
 from nbvplan.runs.coverage import GroundOptions
 from nbvplan.runs.inputs import CameraSource, SceneModel, SearchAreaOptions
-from nbvplan.runs.plan import NOT_IN_FINGERPRINT, PlanOptions, run_plan
+from nbvplan.runs.plan import DERIVED_FIELDS, NOT_IN_FINGERPRINT, PlanOptions, run_plan
 from nbvplan.runs.prior import PriorOptions
+from nbvplan.runs.select import SelectOptions
 from nbvplan.scene import FaceLabel
 
 ORIGIN = GeoOrigin(47.37, 8.54, 410.0)
@@ -61,7 +66,8 @@ def write_tents(path):
 
 
 # With a prior weighted by detection, so that the prior's fields and p_view count.
-BASE = PlanOptions(views=2, evolution=EvolutionConfig(population=6, generations=2),
+BASE = PlanOptions(views=2, planner=PlannerConfig(evolution=EvolutionConfig(population=6,
+                                                                            generations=2)),
                    prior=PriorOptions(prior=ipp(10, 10), prior_rings_m=(3.0, 6.0, 9.0, 15.0)))
 SLAB = SceneModel(ground="auto", canopy="slab")
 
@@ -87,39 +93,47 @@ def SEGMENTS(files):  # noqa: N802 (a value of VARIANTS, as the constants there)
 # Each field: (the context both runs share, beyond BASE; the changed value).
 VARIANTS = {
     "views": (None, 1),
-    "fitness": (None, "geometry"),
-    "area_m": (None, (2.0, 2.0, 18.0, 18.0)),
-    "margin_m": (None, 4.0),
+    "planner.fitness": (None, "geometry"),
+    # alpha(m) weighs J_v's terms without a prior discounted by detection.
+    "planner.weights.threshold": ({"prior": PriorOptions()}, 1.0),
+    "planner.weights.slope": ({"prior": PriorOptions()}, 3.0),
+    "planner.prior.eps": ({"planner.fitness": "geometry"}, 20.0),
+    "planner.segment_epsilon": (None, 0.05),
+    "planner.finalists": (None, 1),
+    # On a small sample the best of the sampled scores is not always the best exactly.
+    "planner.exact_finalists": ({"planner.search_vertices": 20}, 1),
+    "planner.evolution.population": (None, 5),
+    "planner.evolution.generations": (None, 3),
+    "planner.evolution.tournament_size": (None, 2),
+    "planner.evolution.crossover_prob": (None, 0.3),
+    "planner.evolution.mutation_prob": (None, 0.7),
+    "planner.evolution.mutation_gene_prob": (None, 0.4),
+    "planner.evolution.mutation_sigma_fraction": (None, 0.2),
+    "planner.n_threads": (None, 1),
+    "planner.exact": (None, True),
+    "planner.search_vertices": (None, 50),
+    "planner.table_grid": (None, 8),
+    "planner.robust": (None, (1.0, 2.0)),
+    "planner.robust_copies": ({"planner.robust": (1.0, 2.0)}, 3),
+    "planner.max_gsd_m": (None, 0.11),
+    "pose_box.area_m": (None, (2.0, 2.0, 18.0, 18.0)),
+    "pose_box.margin_m": (None, 4.0),
+    "pose_box.z_range_m": (None, (6.0, 14.0)),
+    "pose_box.agl_range_m": (None, (6.0, 16.0)),
+    "pose_box.clearance_m": (None, 3.0),
+    "pose_box.max_agl_m": (None, 14.0),
+    "pose_box.unknown_clearance_m": (None, 2.0),
+    "pose_box.column_clearance_m": (None, 1.0),
+    "pose_box.pitch_range_deg": (None, (-90.0, -50.0)),
     "search_area.box_m": (None, (0.0, 0.0, 12.0, 20.0)),
     "search_area.path": (None, lambda files: polygon_file(files / "area.geojson", 0, 0, 12, 20)),
-    "z_range_m": (None, (6.0, 14.0)),
-    "agl_range_m": (None, (6.0, 16.0)),
-    "clearance_m": (None, 3.0),
-    "max_agl_m": (None, 14.0),
-    "unknown_clearance_m": (None, 2.0),
-    "column_clearance_m": (None, 1.0),
-    "pitch_range_deg": (None, (-90.0, -50.0)),
     "roi": (None, "ground"),
     "model.ground": (None, "auto"),
     "model.canopy": ({"model.ground": "auto"}, "slab"),
     "model.canopy_model.wall_slope_deg": ({"model": SLAB, "mesh": "tents"}, 80.0),
     "model.canopy_model.crown_base_fraction": ({"model": SLAB}, 0.9),
     "model.canopy_model.min_canopy_m": ({"model": SLAB}, 5.0),
-    "evolution.population": (None, 5),
-    "evolution.generations": (None, 3),
-    "evolution.tournament_size": (None, 2),
-    "evolution.crossover_prob": (None, 0.3),
-    "evolution.mutation_prob": (None, 0.7),
-    "evolution.mutation_gene_prob": (None, 0.4),
-    "evolution.mutation_sigma_fraction": (None, 0.2),
-    "exact": (None, True),
-    "search_vertices": (None, 50),
-    "table_grid": (None, 8),
-    "robust": (None, (1.0, 2.0)),
-    "robust_copies": ({"robust": (1.0, 2.0)}, 3),
     "camera": (None, "m30t-thermal"),
-    "max_gsd_cm": (None, 11.0),
-    "n_threads": (None, 1),
     "seed": (None, 1),
     "segments": (None, SEGMENTS),
     "ground_cells.cell_m": ({"segments": SEGMENTS}, 1.0),
@@ -131,8 +145,33 @@ VARIANTS = {
 
 
 def test_every_field_of_the_tree_has_a_variant():
-    assert sorted(VARIANTS) == sorted(options_fields(BASE))
-    assert NOT_IN_FINGERPRINT <= set(VARIANTS)
+    assert sorted(VARIANTS) == sorted(options_fields(BASE, DERIVED_FIELDS))
+    assert NOT_IN_FINGERPRINT - DERIVED_FIELDS <= set(VARIANTS)
+
+
+def test_a_derived_field_is_refused_where_given():
+    """The planner's prior discount is the prior's (``prior.discount``, ``p_view``): given in
+    the planner it would be a second setting of one thing."""
+    planner = PlannerConfig(prior_discount=PriorDiscount("alpha"))
+    for options in (PlanOptions, SelectOptions):
+        with pytest.raises(InputError) as error:
+            options(planner=planner)
+        assert error.value.field == "planner.prior_discount"
+    assert BASE.planner_config().prior_discount == PriorDiscount("detection", 0.5)
+    alpha = dataclasses.replace(BASE, prior=dataclasses.replace(BASE.prior, discount="alpha"))
+    assert alpha.planner_config().prior_discount.kind == "alpha"
+
+
+def test_select_leaves_the_search_settings_out_of_its_fingerprint():
+    """Brute force reads none of the evolutionary search's settings: a selection resumes
+    with other ones; its fitness and resolution rule count."""
+    def record(**planner):
+        return options_record(SelectOptions(planner=PlannerConfig(**planner)),
+                              NOT_IN_FINGERPRINT)
+
+    assert record(exact=True, robust=(1.0, 1.0), search_vertices=9, finalists=2) == record()
+    assert "exact" not in record()["planner"] and "n_threads" not in record()["planner"]
+    assert record(max_gsd_m=0.05) != record() != record(fitness="geometry")
 
 
 @pytest.fixture(scope="module")
@@ -297,9 +336,13 @@ def test_the_fingerprint_is_every_field_but_the_declared_ones():
     assert files["search_area"]["path"] == files["model"]["ground"] == FILE
     assert files["prior"]["prior"] == FILE
     record = dataclasses.replace(BASE, model=SLAB).fingerprint_options(16)
-    assert "n_threads" not in record and "segments" not in record
+    assert "n_threads" not in record["planner"] and "segments" not in record
+    assert "prior_discount" not in record["planner"]
     assert "cell_m" not in record["ground_cells"]
-    assert set(record["evolution"]) == {f.name for f in dataclasses.fields(EvolutionConfig)}
+    assert set(record["planner"]["evolution"]) == {f.name for f in
+                                                   dataclasses.fields(EvolutionConfig)}
+    assert record["planner"]["table_grid"] == 16
+    assert set(record["pose_box"]) == {f.name for f in dataclasses.fields(PoseBoxOptions)}
     assert record["model"]["canopy_model"] == dataclasses.asdict(CanopyModel())
     assert record["ground_cells"] == {"p_view": GroundOptions().p_view}
     assert record["search_area"] == dataclasses.asdict(SearchAreaOptions())

@@ -10,6 +10,8 @@ from nbvplan.errors import InputError
 from nbvplan.io.cameras import read_camera_file
 from nbvplan.io.frames import GeoOrigin
 from nbvplan.optimize import EvolutionConfig
+from nbvplan.planner_config import PlannerConfig
+from nbvplan.pose_box import PoseBoxOptions
 from nbvplan.runs.coverage import CoverageOptions, run_coverage
 from nbvplan.runs.export import ExportOptions, run_export
 from nbvplan.runs.inputs import CameraSource, SceneModel, SearchAreaOptions
@@ -39,7 +41,8 @@ def toy(tmp_path_factory):
 @pytest.fixture(scope="module")
 def planned(toy):
     mesh, source, folder = toy
-    return run_plan(mesh, source, PlanOptions(views=2, evolution=SMALL), folder / "plan")
+    return run_plan(mesh, source, PlanOptions(views=2, planner=PlannerConfig(evolution=SMALL)),
+                    folder / "plan")
 
 
 def test_plan_writes_its_views_and_returns_them(planned):
@@ -159,7 +162,7 @@ def test_a_runs_messages_name_fields_and_the_command_line_names_their_options(to
          ("plan", mesh, "--cameras", source.path, "--origin", "47.37,8.54,410", "--views", 1,
           "--out", tmp_path / "empty", "--resume"), ("--resume", "run without --resume")),
         # a height band given twice
-        (lambda: PlanOptions(z_range_m=(2.0, 5.0), agl_range_m=(2.0, 5.0)), "`z_range_m`",
+        (lambda: PoseBoxOptions(z_range_m=(2.0, 5.0), agl_range_m=(2.0, 5.0)), "`z_range_m`",
          ("plan", mesh, "--cameras", source.path, "--out", tmp_path / "p", "--z-range", "2,5",
           "--agl-range", "2,5"), ("give --z-range or --agl-range, not both",)),
         # the slab canopy needs a ground model

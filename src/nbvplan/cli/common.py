@@ -26,6 +26,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from nbvplan.cli.fields import CAMERA_HELP, SEGMENTS_HELP
 from nbvplan.errors import InputError
 from nbvplan.fitness import FITNESS_KINDS, PRIOR_DISCOUNTS
 from nbvplan.roi import ROI_KINDS
@@ -125,6 +126,21 @@ def handles_input_errors(command: Callable) -> Callable:
             raise typer.Exit(130) from None
 
     return wrapper
+
+
+def gsd_limit_m(max_gsd_cm: float | None) -> float | None:
+    """``--max-gsd`` (centimetres per pixel, as photogrammetry states it) in the core's metres:
+    the one conversion of it; None (off) stays None. Its range is the core's
+    (:func:`~nbvplan.planner_config.check_max_gsd_m`), its error stated in centimetres."""
+    from nbvplan.planner_config import MAX_GSD_M, check_max_gsd_m
+
+    if max_gsd_cm is None:
+        return None
+    try:
+        return check_max_gsd_m(max_gsd_cm / 100.0)
+    except InputError:
+        raise InputError("--max-gsd", "", f"must be a number of centimetres in (0, "
+                         f"{100.0 * MAX_GSD_M:g}], got {max_gsd_cm:g}") from None
 
 
 def parse_numbers(text: str | None, count: int, option: str) -> tuple[float, ...] | None:
@@ -297,20 +313,6 @@ PlacedCamerasOption = Annotated[list[Path], typer.Option(
     "and a folder of the photos its flight took: all count as placed, in the first's frame.")]
 OutFolderOption = Annotated[Path, typer.Option("--out", help="Output folder (created if "
                                                               "needed).")]
-RobustOption = Annotated[str | None, typer.Option(
-    "--robust", help="SIGMA_M,SIGMA_DEG: views that survive pose error. Score each candidate "
-    "by its mean fitness over --robust-copies perturbed copies of its pose (x, y off by "
-    "SIGMA_M, z by half of it, gimbal pitch and heading by SIGMA_DEG; the same copies for "
-    "every candidate of a view); the unperturbed pose is planned. A consumer drone: about "
-    "2,1.5.")]
-RobustCopiesOption = Annotated[int, typer.Option(
-    "--robust-copies", help="Perturbed copies per candidate with --robust (search time grows "
-    "with them).")]
-ExactOption = Annotated[bool, typer.Option(
-    "--exact", help="Score every candidate with exact ray queries to every vertex (the "
-    "reference path; 10x slower or more). By default candidates are scored on a sample of "
-    "16384 vertices from a per-scene depth table (the distance each vertex sees along each "
-    "direction, for cameras anywhere) and the best few re-scored exactly.")]
 OriginOption = Annotated[str | None, typer.Option(
     "--origin", help="LAT,LON,ALT (degrees, degrees, metres): the mesh frame is local ENU "
     "about this point (geotagged photos go there; GIS layers need a frame). Default: the "
@@ -322,16 +324,6 @@ CameraModelOption = Annotated[str | None, typer.Option(
     "--camera-model", help="WIDTH_PX,HEIGHT_PX,HFOV_DEG of the camera, for pose CSVs "
     "(name,x,y,z,pitch_deg,yaw_deg; they have none), photos without a focal length and NeRF "
     "frames without intrinsics.")]
-GroundOption = Annotated[str, typer.Option(
-    "--ground", help="The ground under the mesh, which the fitness of --roi ground sums over "
-    "while the mesh occludes: none (the mesh's own), auto (estimated from the mesh: lowest "
-    "surface seen through gaps, interpolated under the crowns), or a DTM GeoTIFF (in the mesh "
-    "frame's CRS: --crs, an OpenDroneMap mesh's UTM zone; else in the mesh frame itself) or a "
-    "ground mesh.")]
-CanopyOption = Annotated[Canopy, typer.Option(
-    "--canopy", help="mesh: the canopy as the mesh has it; slab: a 2.5D photogrammetry "
-    "canopy read as a slab over open space between the trunks (walls of gaps dropped; needs "
-    "--ground).")]
 
 
 def scene_model(ground: str, canopy: Canopy) -> SceneModel:
@@ -350,44 +342,7 @@ def prior_options(prior: str | None, rings: str | None,
                             discount=str(discount))
 
 
-PriorOption = Annotated[str | None, typer.Option(
-    "--prior", help="Lost-person prior that weights each vertex's fitness term, so the first "
-    "views look where the person most likely is: ipp:LAT,LON (WGS84; distance rings about the "
-    "initial planning point, see --prior-rings) or a probability raster (GeoTIFF, any CRS; "
-    "nodata counts 0). Needs the mesh frame's geography (--origin or --crs).")]
-PriorRingsOption = Annotated[str | None, typer.Option(
-    "--prior-rings", help="R25,R50,R75,R95: metres from the IPP within which 25, 50, 75 and "
-    "95 % of lost persons of the subject's category are found (lost-person behaviour "
-    "statistics, e.g. Koester's ISRID tables); 25 % of the prior in each ring, the last 5 % "
-    "out to 2 x R95.")]
-
-
-PriorDiscountOption = Annotated[PriorDiscountKind, typer.Option(
-    "--prior-discount", help="With a prior: how a vertex's prior weight shrinks with the views "
-    "that already saw it. detection (search theory): w (1 - p_view)^m, the probability the "
-    "person there is still undetected after m views (--p-view), on J_v's and J_d's terms; "
-    "alpha: w alpha(m) on J_v's terms (the paper's alpha, which discounts repeat looks "
-    "little), w on J_d's.")]
-
-
-PresetOption = Annotated[str | None, typer.Option(
-    "--camera", help="The drone camera, a preset (nbvplan cameras presets lists them, e.g. "
-    "m30t-thermal): the camera of the planned photos, and of sources without intrinsics "
-    "(unless --camera-model gives them).")]
-MaxGsdOption = Annotated[float | None, typer.Option(
-    "--max-gsd", metavar="CM", help="Resolution on the ground, centimetres per pixel: a "
-    "camera counts as seeing a vertex only where its ground sample distance there (the "
-    "footprint of one pixel at that distance and incidence, along its longest side) is at "
-    "most this; J_v, J_d, the view counts and the coverage layers all use it. Default: off "
-    "(the paper's rule: any pixel counts).")]
-ColumnClearanceOption = Annotated[float | None, typer.Option(
-    "--column-clearance", metavar="M", help="Let views stand below the default band's floor "
-    "where open sky reaches down through a canopy gap, as long as the view's vertical column "
-    "up to the floor keeps M metres from every face of the mesh (5 = export's 3 m clearance "
-    "plus 2 m of GNSS error); the flight climbs that column before it flies on. Default: "
-    "off.", show_default=False)]
-ThreadsOption = Annotated[int | None, typer.Option("--threads", help="Threads (default: all "
-                                                                      "cores).")]
+PresetOption = Annotated[str | None, typer.Option("--camera", help=CAMERA_HELP)]
 CrsOption = Annotated[str | None, typer.Option(
     "--crs", help="The mesh frame's projected CRS when the mesh is in one (EPSG:32632, "
     "EPSG:32632+5773, a PROJ string or WKT; metres), shifted by --offset. Default: an "
@@ -396,10 +351,7 @@ CrsOption = Annotated[str | None, typer.Option(
 OffsetOption = Annotated[str | None, typer.Option(
     "--offset", help="X,Y[,Z] metres the mesh is shifted from --crs (mesh = CRS - offset), as "
     "OpenDroneMap's coords.txt says.")]
-SegmentsOption = Annotated[Path | None, typer.Option(
-    "--segments", help="Search segments: polygons in GeoJSON or KML (as CalTopo/SARTopo "
-    "export them); writes a table per segment of ground area, share seen by >= 1 and >= 3 "
-    "cameras and probability of detection, before and after the planned views.")]
+SegmentsOption = Annotated[Path | None, typer.Option("--segments", help=SEGMENTS_HELP)]
 SearchAreaOption = Annotated[str | None, typer.Option(
     "--search-area", metavar="X0,Y0,X1,Y1|AREA.geojson|AREA.kml", help="Where the person is "
     "searched for, apart from the mesh (which may reach beyond it): a box in the mesh frame, "
@@ -409,9 +361,3 @@ SearchAreaOption = Annotated[str | None, typer.Option(
     "box is its bounding box grown by --margin (--area still sets the box), and the coverage "
     "shares, layers and segment table count only there. Default: the whole mesh.",
     show_default=False)]
-CellOption = Annotated[float, typer.Option(
-    "--cell", help="Ground cell side of the GIS layers and the segment table, metres.")]
-PViewOption = Annotated[float, typer.Option(
-    "--p-view", help="Probability that one camera seeing a ground cell finds a person there; "
-    "a cell seen by k cameras has POD 1 - (1 - p_view)^k. With --prior and --prior-discount "
-    "detection it also sets how fast the planner discounts an already seen vertex.")]

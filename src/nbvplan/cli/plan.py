@@ -8,6 +8,7 @@ writes.
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 from typing import Annotated
 
@@ -15,22 +16,15 @@ import numpy as np
 import typer
 from rich.table import Table
 
-from nbvplan import altitude, known_space
 from nbvplan.checks import check_integer
 from nbvplan.cli.app import app
 from nbvplan.cli.common import (
     RUN_FIELDS,
     CameraModelOption,
     Canopy,
-    CanopyOption,
-    CellOption,
-    ColumnClearanceOption,
     CrsOption,
-    ExactOption,
     Fitness,
-    GroundOption,
     LazyProgress,
-    MaxGsdOption,
     MeshArgument,
     OffsetOption,
     OriginOption,
@@ -38,19 +32,13 @@ from nbvplan.cli.common import (
     PlacedCamerasOption,
     PresetOption,
     PriorDiscountKind,
-    PriorDiscountOption,
-    PriorOption,
-    PriorRingsOption,
-    PViewOption,
     ResumeOption,
-    RobustCopiesOption,
-    RobustOption,
     Roi,
     SearchAreaOption,
     SegmentsOption,
-    ThreadsOption,
     camera_source,
     console,
+    gsd_limit_m,
     handles_input_errors,
     option_errors,
     out_console,
@@ -61,7 +49,10 @@ from nbvplan.cli.common import (
     summary_table,
     warnings_as_lines,
 )
+from nbvplan.cli.fields import cm_of_m, numbers_text, tree_option
 from nbvplan.optimize import EvolutionConfig
+from nbvplan.planner_config import PlannerConfig
+from nbvplan.pose_box import PoseBoxOptions
 from nbvplan.runs.coverage import CoverageOptions, GroundOptions
 from nbvplan.runs.plan import PlanListener, PlanOptions
 from nbvplan.runs.select import SelectOptions
@@ -69,14 +60,14 @@ from nbvplan.runs.select import SelectOptions
 PLAN_DEFAULTS = PlanOptions()
 SELECT_DEFAULTS = SelectOptions()
 COVERAGE_DEFAULTS = CoverageOptions()
-EVOLUTION_DEFAULTS = EvolutionConfig()
+_plan = functools.partial(tree_option, PlanOptions)
+_select = functools.partial(tree_option, SelectOptions)
+_coverage = functools.partial(tree_option, CoverageOptions)
 PLAN_OPTION_NAMES = {"x_m": "--area", "y_m": "--area", "z_m": "--z-range",
                      "clearance_m": "--floor-clearance",
                      "pitch_deg": "--pitch-range", "area_m": "--area", "cell_m": "--cell",
                      "p_view": "--p-view"}
 """Configuration fields whose option is not named after the field (see option_name)."""
-_MAX_AGL = f"{PLAN_DEFAULTS.max_agl_m:g}"
-_RADIUS = altitude.DEFAULT_CLEARANCE_RADIUS_M
 
 
 class _ProgressListener(PlanListener):
@@ -107,82 +98,74 @@ def plan(
     mesh: MeshArgument,
     cameras: PlacedCamerasOption,
     out: OutFolderOption,
-    camera: PresetOption = None,
+    camera: Annotated[str | None, _plan("camera", "--camera")] = PLAN_DEFAULTS.camera,
     camera_model: CameraModelOption = None,
     origin: OriginOption = None,
     crs: CrsOption = None,
     offset: OffsetOption = None,
-    segments: SegmentsOption = None,
+    segments: Annotated[Path | None, _plan("segments", "--segments")] = PLAN_DEFAULTS.segments,
     search_area: SearchAreaOption = None,
-    cell: CellOption = PLAN_DEFAULTS.ground_cells.cell_m,
-    p_view: PViewOption = PLAN_DEFAULTS.ground_cells.p_view,
-    prior: PriorOption = PLAN_DEFAULTS.prior.prior,
-    prior_rings: PriorRingsOption = None,
-    prior_discount: PriorDiscountOption = PriorDiscountKind[PLAN_DEFAULTS.prior.discount],
-    views: Annotated[int, typer.Option("--views", help="How many next best views to "
-                                                       "plan.")] = PLAN_DEFAULTS.views,
-    fitness: Annotated[Fitness, typer.Option(
-        "--fitness", help="visibility = J_v (paper eq. 4), geometry = J_d.")
-    ] = Fitness[PLAN_DEFAULTS.fitness],
-    area: Annotated[str | None, typer.Option(
-        "--area", help="X0,Y0,X1,Y1: camera x/y bounds in metres (default: the search area's "
-        "bounding box, else the mesh footprint, grown by --margin).")] = None,
-    margin: Annotated[float, typer.Option(
-        "--margin", help="Metres the default x/y bounds extend beyond the search area (else "
-        "the mesh footprint), so views can look in from outside.")] = PLAN_DEFAULTS.margin_m,
-    z_range: Annotated[str | None, typer.Option(
-        "--z-range", help="ZMIN,ZMAX: a fixed camera altitude band, z in the mesh frame "
-        "(default: terrain-following, see --agl-range).")] = None,
-    agl_range: Annotated[str | None, typer.Option(
-        "--agl-range", help="MIN,MAX: camera height above the ground beneath it, metres (the "
-        "mesh's lowest surface, or the --ground model). Default: terrain-following and safe, "
-        "from --floor-clearance above the highest surface (canopy included) within "
-        f"{_RADIUS:g} m of the camera up to 20 m higher, never more than --max-agl "
-        f"({_MAX_AGL} m) above the ground.")] = None,
-    clearance: Annotated[float, typer.Option(
-        "--floor-clearance", "--clearance", help="Metres the default band's floor stands above "
-        f"the highest surface within {_RADIUS:g} m of the camera (a height; export's "
-        "--min-distance is the exact distance a flight keeps from every face).")
-    ] = PLAN_DEFAULTS.clearance_m,
-    max_agl: Annotated[float, typer.Option(
-        "--max-agl", help="Above-ground limit, metres: no default view flies higher above the "
-        "ground beneath it, and --agl-range may not reach above it.")
-    ] = PLAN_DEFAULTS.max_agl_m,
-    unknown_clearance: Annotated[float | None, typer.Option(
-        "--unknown-clearance", help="Let views stand over ground the mesh does not cover, at "
-        "least this many metres above the highest surface within "
-        f"{known_space.DEFAULT_UNKNOWN_RADIUS_M:g} m of the mesh's nearest covered cell "
-        "(default: never over it, whatever --area or --margin allow).", show_default=False)
-    ] = PLAN_DEFAULTS.unknown_clearance_m,
-    column_clearance: ColumnClearanceOption = PLAN_DEFAULTS.column_clearance_m,
-    pitch_range: Annotated[str, typer.Option(
-        "--pitch-range", help="MIN,MAX gimbal pitch in degrees (-90 = nadir).")
-    ] = ",".join(f"{v:g}" for v in PLAN_DEFAULTS.pitch_range_deg),
-    population: Annotated[int, typer.Option("--population", help="EA population size.")
-                          ] = EVOLUTION_DEFAULTS.population,
-    generations: Annotated[int, typer.Option("--generations", help="EA generations.")
-                           ] = EVOLUTION_DEFAULTS.generations,
-    roi: Annotated[Roi, typer.Option("--roi", help="Vertices the fitness counts: all, or "
-                                     "ground (where people lie).")] = Roi[PLAN_DEFAULTS.roi],
-    ground: GroundOption = PLAN_DEFAULTS.model.ground,
-    canopy: CanopyOption = Canopy[PLAN_DEFAULTS.model.canopy],
-    max_gsd: MaxGsdOption = PLAN_DEFAULTS.max_gsd_cm,
-    threads: ThreadsOption = None,
-    exact: ExactOption = False,
-    search_vertices: Annotated[int, typer.Option(
-        "--search-vertices", help="Vertices the default search scores candidates on; 0 = "
-        "every vertex (about 1.6x slower on the default forest, nearer --exact where large "
-        "dense crowns make the sample noisy).")] = PLAN_DEFAULTS.search_vertices,
-    table_grid: Annotated[int | None, typer.Option(
-        "--table-grid", help="Direction bins per side of the default search's depth table. "
-        "Default: 32 where the pose box reaches below the mesh's surface (among the crowns, "
-        "32 halves the estimate's error for about 1.4x the time), else 16.",
-        show_default=False)] = PLAN_DEFAULTS.table_grid,
-    robust: RobustOption = None,
-    robust_copies: RobustCopiesOption = PLAN_DEFAULTS.robust_copies,
+    cell: Annotated[float, _plan("ground_cells.cell_m", "--cell")
+                    ] = PLAN_DEFAULTS.ground_cells.cell_m,
+    p_view: Annotated[float, _plan("ground_cells.p_view", "--p-view")
+                      ] = PLAN_DEFAULTS.ground_cells.p_view,
+    prior: Annotated[str | None, _plan("prior.prior", "--prior")] = PLAN_DEFAULTS.prior.prior,
+    prior_rings: Annotated[str | None, _plan("prior.prior_rings_m", "--prior-rings",
+                                             to_option=numbers_text)
+                           ] = numbers_text(PLAN_DEFAULTS.prior.prior_rings_m),
+    prior_discount: Annotated[PriorDiscountKind, _plan("prior.discount", "--prior-discount")
+                              ] = PriorDiscountKind[PLAN_DEFAULTS.prior.discount],
+    views: Annotated[int, _plan("views", "--views")] = PLAN_DEFAULTS.views,
+    fitness: Annotated[Fitness, _plan("planner.fitness", "--fitness")
+                       ] = Fitness[PLAN_DEFAULTS.planner.fitness],
+    area: Annotated[str | None, _plan("pose_box.area_m", "--area", to_option=numbers_text)
+                    ] = numbers_text(PLAN_DEFAULTS.pose_box.area_m),
+    margin: Annotated[float, _plan("pose_box.margin_m", "--margin")
+                      ] = PLAN_DEFAULTS.pose_box.margin_m,
+    z_range: Annotated[str | None, _plan("pose_box.z_range_m", "--z-range",
+                                         to_option=numbers_text)
+                       ] = numbers_text(PLAN_DEFAULTS.pose_box.z_range_m),
+    agl_range: Annotated[str | None, _plan("pose_box.agl_range_m", "--agl-range",
+                                           to_option=numbers_text)
+                         ] = numbers_text(PLAN_DEFAULTS.pose_box.agl_range_m),
+    clearance: Annotated[float, _plan("pose_box.clearance_m", "--floor-clearance",
+                                      "--clearance")] = PLAN_DEFAULTS.pose_box.clearance_m,
+    max_agl: Annotated[float, _plan("pose_box.max_agl_m", "--max-agl")
+                       ] = PLAN_DEFAULTS.pose_box.max_agl_m,
+    unknown_clearance: Annotated[float | None, _plan(
+        "pose_box.unknown_clearance_m", "--unknown-clearance", show_default=False)
+    ] = PLAN_DEFAULTS.pose_box.unknown_clearance_m,
+    column_clearance: Annotated[float | None, _plan(
+        "pose_box.column_clearance_m", "--column-clearance", metavar="M", show_default=False)
+    ] = PLAN_DEFAULTS.pose_box.column_clearance_m,
+    pitch_range: Annotated[str, _plan("pose_box.pitch_range_deg", "--pitch-range",
+                                      to_option=numbers_text)
+                           ] = numbers_text(PLAN_DEFAULTS.pose_box.pitch_range_deg),
+    population: Annotated[int, _plan("planner.evolution.population", "--population")
+                          ] = PLAN_DEFAULTS.planner.evolution.population,
+    generations: Annotated[int, _plan("planner.evolution.generations", "--generations")
+                           ] = PLAN_DEFAULTS.planner.evolution.generations,
+    roi: Annotated[Roi, _plan("roi", "--roi")] = Roi[PLAN_DEFAULTS.roi],
+    ground: Annotated[str, _plan("model.ground", "--ground")] = PLAN_DEFAULTS.model.ground,
+    canopy: Annotated[Canopy, _plan("model.canopy", "--canopy")
+                      ] = Canopy[PLAN_DEFAULTS.model.canopy],
+    max_gsd: Annotated[float | None, _plan("planner.max_gsd_m", "--max-gsd", metavar="CM",
+                                           to_option=cm_of_m)
+                       ] = cm_of_m(PLAN_DEFAULTS.planner.max_gsd_m),
+    threads: Annotated[int | None, _plan("planner.n_threads", "--threads")
+                       ] = PLAN_DEFAULTS.planner.n_threads,
+    exact: Annotated[bool, _plan("planner.exact", "--exact")] = PLAN_DEFAULTS.planner.exact,
+    search_vertices: Annotated[int, _plan("planner.search_vertices", "--search-vertices")
+                               ] = PLAN_DEFAULTS.planner.search_vertices,
+    table_grid: Annotated[int | None, _plan("planner.table_grid", "--table-grid",
+                                            show_default=False)
+                          ] = PLAN_DEFAULTS.planner.table_grid,
+    robust: Annotated[str | None, _plan("planner.robust", "--robust", to_option=numbers_text)
+                      ] = numbers_text(PLAN_DEFAULTS.planner.robust),
+    robust_copies: Annotated[int, _plan("planner.robust_copies", "--robust-copies")
+                             ] = PLAN_DEFAULTS.planner.robust_copies,
     resume: ResumeOption = False,
-    seed: Annotated[int, typer.Option("--seed", help="Random seed; the same seed gives the "
-                                                     "same plan.")] = PLAN_DEFAULTS.seed,
+    seed: Annotated[int, _plan("seed", "--seed")] = PLAN_DEFAULTS.seed,
 ) -> None:
     """Plan next best views with the evolutionary search.
 
@@ -194,21 +177,25 @@ def plan(
     from nbvplan.runs.plan import run_plan
 
     with option_errors(PLAN_OPTION_NAMES):
-        evolution = EvolutionConfig(population=population, generations=generations)
-        options = PlanOptions(
-            views=views, fitness=fitness.value, area_m=parse_numbers(area, 4, "--area"),
-            margin_m=margin, z_range_m=parse_numbers(z_range, 2, "--z-range"),
+        planner = PlannerConfig(
+            fitness=fitness.value, n_threads=threads, exact=exact,
+            evolution=EvolutionConfig(population=population, generations=generations),
+            search_vertices=search_vertices, table_grid=table_grid,
+            robust=parse_numbers(robust, 2, "--robust"), robust_copies=robust_copies,
+            max_gsd_m=gsd_limit_m(max_gsd))
+        pose_box = PoseBoxOptions(
+            area_m=parse_numbers(area, 4, "--area"), margin_m=margin,
+            z_range_m=parse_numbers(z_range, 2, "--z-range"),
             agl_range_m=parse_numbers(agl_range, 2, "--agl-range"), clearance_m=clearance,
             max_agl_m=max_agl, unknown_clearance_m=unknown_clearance,
             column_clearance_m=column_clearance,
-            pitch_range_deg=parse_numbers(pitch_range, 2, "--pitch-range"), roi=roi.value,
-            model=scene_model(ground, canopy), evolution=evolution, exact=exact,
-            search_vertices=search_vertices, table_grid=table_grid, n_threads=threads,
-            seed=seed, segments=segments, search_area=search_area_options(search_area),
-            camera=camera, max_gsd_cm=max_gsd,
+            pitch_range_deg=parse_numbers(pitch_range, 2, "--pitch-range"))
+        options = PlanOptions(
+            views=views, planner=planner, pose_box=pose_box, roi=roi.value,
+            model=scene_model(ground, canopy), seed=seed, segments=segments,
+            search_area=search_area_options(search_area), camera=camera,
             ground_cells=GroundOptions(cell_m=cell, p_view=p_view),
-            prior=prior_options(prior, prior_rings, prior_discount),
-            robust=parse_numbers(robust, 2, "--robust"), robust_copies=robust_copies)
+            prior=prior_options(prior, prior_rings, prior_discount))
     source = camera_source(cameras, camera_model, origin, crs, offset, camera)
     with LazyProgress() as progress, warnings_as_lines(), option_errors(PLAN_OPTION_NAMES,
                                                                          RUN_FIELDS):
@@ -221,8 +208,9 @@ def plan(
     if result.bounds is not None and result.bounds.region is not None:
         over = result.bounds.region.count_unknown(
             np.array([v.camera.position_m[:2] for v in result.views]).reshape(-1, 2))
-        rule = ("none may" if options.unknown_clearance_m is None else
-                f"allowed {options.unknown_clearance_m:g} m above the highest surface near it")
+        unknown = options.pose_box.unknown_clearance_m
+        rule = ("none may" if unknown is None else
+                f"allowed {unknown:g} m above the highest surface near it")
         out_console.print(f"known space: {over} of {len(result.views)} views stand over ground "
                           f"the mesh does not cover ({rule})")
     inside = "" if search_area is None else " (in the search area)"
@@ -248,23 +236,32 @@ def select(
     origin: OriginOption = None,
     crs: CrsOption = None,
     offset: OffsetOption = None,
-    segments: SegmentsOption = None,
+    segments: Annotated[Path | None, _select("segments", "--segments")
+                        ] = SELECT_DEFAULTS.segments,
     search_area: SearchAreaOption = None,
-    cell: CellOption = SELECT_DEFAULTS.ground_cells.cell_m,
-    p_view: PViewOption = SELECT_DEFAULTS.ground_cells.p_view,
-    prior: PriorOption = SELECT_DEFAULTS.prior.prior,
-    prior_rings: PriorRingsOption = None,
-    prior_discount: PriorDiscountOption = PriorDiscountKind[PLAN_DEFAULTS.prior.discount],
-    views: Annotated[int, typer.Option("--views", help="How many candidates to pick.")
-                     ] = SELECT_DEFAULTS.views,
-    fitness: Annotated[Fitness, typer.Option("--fitness", help="visibility = J_v, geometry "
-                                             "= J_d.")] = Fitness[SELECT_DEFAULTS.fitness],
-    roi: Annotated[Roi, typer.Option("--roi", help="Vertices the fitness counts.")
-                   ] = Roi[SELECT_DEFAULTS.roi],
-    ground: GroundOption = SELECT_DEFAULTS.model.ground,
-    canopy: CanopyOption = Canopy[SELECT_DEFAULTS.model.canopy],
-    max_gsd: MaxGsdOption = SELECT_DEFAULTS.max_gsd_cm,
-    threads: ThreadsOption = None,
+    cell: Annotated[float, _select("ground_cells.cell_m", "--cell")
+                    ] = SELECT_DEFAULTS.ground_cells.cell_m,
+    p_view: Annotated[float, _select("ground_cells.p_view", "--p-view")
+                      ] = SELECT_DEFAULTS.ground_cells.p_view,
+    prior: Annotated[str | None, _select("prior.prior", "--prior")
+                     ] = SELECT_DEFAULTS.prior.prior,
+    prior_rings: Annotated[str | None, _select("prior.prior_rings_m", "--prior-rings",
+                                               to_option=numbers_text)
+                           ] = numbers_text(SELECT_DEFAULTS.prior.prior_rings_m),
+    prior_discount: Annotated[PriorDiscountKind, _select("prior.discount", "--prior-discount")
+                              ] = PriorDiscountKind[SELECT_DEFAULTS.prior.discount],
+    views: Annotated[int, _select("views", "--views")] = SELECT_DEFAULTS.views,
+    fitness: Annotated[Fitness, _select("planner.fitness", "--fitness")
+                       ] = Fitness[SELECT_DEFAULTS.planner.fitness],
+    roi: Annotated[Roi, _select("roi", "--roi")] = Roi[SELECT_DEFAULTS.roi],
+    ground: Annotated[str, _select("model.ground", "--ground")] = SELECT_DEFAULTS.model.ground,
+    canopy: Annotated[Canopy, _select("model.canopy", "--canopy")
+                      ] = Canopy[SELECT_DEFAULTS.model.canopy],
+    max_gsd: Annotated[float | None, _select("planner.max_gsd_m", "--max-gsd", metavar="CM",
+                                             to_option=cm_of_m)
+                       ] = cm_of_m(SELECT_DEFAULTS.planner.max_gsd_m),
+    threads: Annotated[int | None, _select("planner.n_threads", "--threads")
+                       ] = SELECT_DEFAULTS.planner.n_threads,
     resume: ResumeOption = False,
     seed: Annotated[int, typer.Option("--seed", help="Unused by brute force; accepted for "
                                                      "symmetry.")] = 0,
@@ -279,9 +276,10 @@ def select(
 
     with option_errors(PLAN_OPTION_NAMES):
         check_integer("seed", seed, 0)
-        options = SelectOptions(views=views, fitness=fitness.value, roi=roi.value,
-                                model=scene_model(ground, canopy), n_threads=threads,
-                                segments=segments, max_gsd_cm=max_gsd,
+        planner = PlannerConfig(fitness=fitness.value, n_threads=threads,
+                                max_gsd_m=gsd_limit_m(max_gsd))
+        options = SelectOptions(views=views, planner=planner, roi=roi.value,
+                                model=scene_model(ground, canopy), segments=segments,
                                 search_area=search_area_options(search_area),
                                 ground_cells=GroundOptions(cell_m=cell, p_view=p_view),
                                 prior=prior_options(prior, prior_rings, prior_discount))
@@ -320,12 +318,19 @@ def coverage(
     offset: OffsetOption = None,
     segments: SegmentsOption = None,
     search_area: SearchAreaOption = None,
-    cell: CellOption = COVERAGE_DEFAULTS.ground.cell_m,
-    p_view: PViewOption = COVERAGE_DEFAULTS.ground.p_view,
-    ground: GroundOption = COVERAGE_DEFAULTS.model.ground,
-    canopy: CanopyOption = Canopy[COVERAGE_DEFAULTS.model.canopy],
-    max_gsd: MaxGsdOption = COVERAGE_DEFAULTS.max_gsd_cm,
-    threads: ThreadsOption = None,
+    cell: Annotated[float, _coverage("ground.cell_m", "--cell")
+                    ] = COVERAGE_DEFAULTS.ground.cell_m,
+    p_view: Annotated[float, _coverage("ground.p_view", "--p-view")
+                      ] = COVERAGE_DEFAULTS.ground.p_view,
+    ground: Annotated[str, _coverage("model.ground", "--ground")
+                      ] = COVERAGE_DEFAULTS.model.ground,
+    canopy: Annotated[Canopy, _coverage("model.canopy", "--canopy")
+                      ] = Canopy[COVERAGE_DEFAULTS.model.canopy],
+    max_gsd: Annotated[float | None, _coverage("max_gsd_m", "--max-gsd", metavar="CM",
+                                               to_option=cm_of_m)
+                       ] = cm_of_m(COVERAGE_DEFAULTS.max_gsd_m),
+    threads: Annotated[int | None, _coverage("n_threads", "--threads")
+                       ] = COVERAGE_DEFAULTS.n_threads,
     seed: Annotated[int, typer.Option("--seed", help="Unused (coverage is "
                                                      "deterministic).")] = 0,
 ) -> None:
@@ -342,7 +347,7 @@ def coverage(
         check_integer("seed", seed, 0)
         options = CoverageOptions(model=scene_model(ground, canopy),
                                   ground=GroundOptions(cell_m=cell, p_view=p_view),
-                                  n_threads=threads, max_gsd_cm=max_gsd,
+                                  n_threads=threads, max_gsd_m=gsd_limit_m(max_gsd),
                                   search_area=search_area_options(search_area))
     source = camera_source(cameras, camera_model, origin, crs, offset)
     with warnings_as_lines(), option_errors(PLAN_OPTION_NAMES, RUN_FIELDS):

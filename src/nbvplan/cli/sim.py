@@ -8,6 +8,7 @@ enough to call the simulator and the file writers themselves.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import sys
 from enum import StrEnum
@@ -22,17 +23,11 @@ from nbvplan.cli.app import app
 from nbvplan.cli.common import (
     CameraModelOption,
     CamerasOption,
-    ColumnClearanceOption,
-    ExactOption,
     LazyProgress,
-    MaxGsdOption,
     MeshArgument,
     OutFolderOption,
     PriorDiscountKind,
-    PriorDiscountOption,
-    PViewOption,
     ResumeOption,
-    RobustCopiesOption,
     camera_source,
     console,
     handles_input_errors,
@@ -44,6 +39,7 @@ from nbvplan.cli.common import (
     search_area_options,
     warnings_as_lines,
 )
+from nbvplan.cli.fields import tree_option
 from nbvplan.errors import InputError
 from nbvplan.optimize import EvolutionConfig
 from nbvplan.sim.ceiling import MIN_CEILING_POSES
@@ -64,6 +60,7 @@ area's GeoJSON and for missions; any other serves as well."""
 
 FOREST_DEFAULTS = ForestConfig()
 STUDY_DEFAULTS = StudyConfig()
+_study = functools.partial(tree_option, StudyConfig)
 EVOLUTION_DEFAULTS = EvolutionConfig()
 FOREST_OPTION_NAMES = {"n_targets": "--targets", "terrain_relief_m": "--relief",
                        "trees_per_hectare": "--trees-per-ha", "altitude_m": "--altitude"}
@@ -300,8 +297,11 @@ def simulate(
         "recognise, identify). The summary heads with 4 where it is given.")
     ] = ",".join(str(e) for e in STUDY_DEFAULTS.detect_extent_px),
     camera: CameraOption = STUDY_DEFAULTS.camera,
-    max_gsd: MaxGsdOption = STUDY_DEFAULTS.max_gsd_cm,
-    column_clearance: ColumnClearanceOption = STUDY_DEFAULTS.column_clearance_m,
+    max_gsd: Annotated[float | None, _study("max_gsd_cm", "--max-gsd", metavar="CM")
+                       ] = STUDY_DEFAULTS.max_gsd_cm,
+    column_clearance: Annotated[float | None, _study(
+        "column_clearance_m", "--column-clearance", metavar="M", show_default=False)
+    ] = STUDY_DEFAULTS.column_clearance_m,
     pose_noise: Annotated[str | None, typer.Option(
         "--pose-noise", help="SIGMA_M,SIGMA_DEG: also judge the views as a drone flies them, "
         "each pose off by Gaussian errors (x, y: SIGMA_M; z: half of it; gimbal pitch and "
@@ -312,8 +312,9 @@ def simulate(
         "first three, 20 % in the fourth, 5 % out to 2 x R95) about an initial planning point "
         "drawn uniformly in the area, and run each planned method also with that prior "
         "(\"... with prior\").")] = None,
-    prior_discount: PriorDiscountOption = PriorDiscountKind[STUDY_DEFAULTS.prior_discount],
-    p_view: PViewOption = STUDY_DEFAULTS.p_view,
+    prior_discount: Annotated[PriorDiscountKind, _study("prior_discount", "--prior-discount")
+                              ] = PriorDiscountKind[STUDY_DEFAULTS.prior_discount],
+    p_view: Annotated[float, _study("p_view", "--p-view")] = STUDY_DEFAULTS.p_view,
     area_size: Annotated[str, typer.Option(
         "--area-size", help="W,D: the forest's area in metres (the 6 x 6 nadir grid spreads "
         "over it).")] = ",".join(f"{v:g}" for v in FOREST_DEFAULTS.area_size_m),
@@ -321,7 +322,8 @@ def simulate(
         "--robust", help="SIGMA_M,SIGMA_DEG: also plan every planned method robustly (as plan "
         "--robust does), its results as METHOD-robust beside the plain ones, from the same "
         "seed; with --pose-noise both are flown with the same errors.")] = None,
-    robust_copies: RobustCopiesOption = STUDY_DEFAULTS.robust_copies,
+    robust_copies: Annotated[int, _study("robust_copies", "--robust-copies")
+                             ] = STUDY_DEFAULTS.robust_copies,
     trees_per_ha: TreesOption = FOREST_DEFAULTS.trees_per_hectare,
     relief: ReliefOption = FOREST_DEFAULTS.terrain_relief_m,
     crowns: CrownsOption = Crowns.mixed,
@@ -345,7 +347,7 @@ def simulate(
     scheduler: Annotated[str | None, typer.Option(
         "--scheduler", help="Dask scheduler address, e.g. tcp://host:8786 (needs "
         "nbvplan[cluster]).")] = None,
-    exact: ExactOption = False,
+    exact: Annotated[bool, _study("exact", "--exact")] = STUDY_DEFAULTS.exact,
     ceiling: Annotated[int | None, typer.Option(
         "--ceiling", metavar="N", help=f"Per forest, also read what is reachable at all from N "
         f"seeded poses (N >= {MIN_CEILING_POSES}) over the pose box that export could fly on "
@@ -392,7 +394,7 @@ def demo(
     out: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("demo-out"),
     views: Annotated[int, typer.Option("--views", help="Views planned per fitness.")
                      ] = STUDY_DEFAULTS.views,
-    exact: ExactOption = False,
+    exact: Annotated[bool, _study("exact", "--exact")] = STUDY_DEFAULTS.exact,
     surround: SurroundOption = FOREST_DEFAULTS.surround_m,
     understory: UnderstoryOption = UNDERSTORY_DEFAULT,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the forest and the searches.")

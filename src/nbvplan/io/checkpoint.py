@@ -31,8 +31,10 @@ from nbvplan.errors import InputError
 from nbvplan.io.atomic import write_text_atomic
 
 CHECKPOINT_NAME = "checkpoint.json"
-FORMAT_VERSION = 3
-"""3: the options tree less the fields of no effect as configured, files and the IPP by what
+FORMAT_VERSION = 4
+"""4: the options tree nested as one configuration (the planner's settings under
+``planner``, the pose box's under ``pose_box``, the resolution rule in metres); 3: the options
+tree less the fields of no effect as configured, files and the IPP by what
 they hold (:func:`options_record`); 2: the whole tree, paths as typed; 1: a hand-kept list of
 keys, which left out some of the search's settings."""
 _READ_CHUNK = 1 << 20

@@ -73,6 +73,14 @@ def planned_record(view: PlannedView, prior: Mapping | None = None,
                         fitness=view.fitness, extra=extra)
 
 
+def recorded_max_gsd_m(record: CameraRecord) -> float | None:
+    """The resolution rule a planned view's record holds (``max_gsd_cm``, centimetres per
+    pixel, as :func:`planned_record` writes it) in the core's metres; None where it holds
+    none."""
+    value = record.extra.get("max_gsd_cm")
+    return None if value is None else float(value) / 100.0
+
+
 def planned_view(record: CameraRecord, source: str = "") -> PlannedView:
     """The planned view of a ``planned`` record written by :func:`planned_record`."""
     extra = record.extra
@@ -85,8 +93,7 @@ def planned_view(record: CameraRecord, source: str = "") -> PlannedView:
         counts = {key: int(extra[key]) for key in ("n_seen", "n_newly_seen", "n_evaluations")}
         robust = extra.get("robust")
         robust_fitness = None if robust is None else float(robust["mean_fitness"])
-        max_gsd_m = (None if extra.get("max_gsd_cm") is None
-                     else float(extra["max_gsd_cm"]) / 100.0)
+        max_gsd_m = recorded_max_gsd_m(record)
     except (KeyError, TypeError, ValueError) as exc:
         raise InputError(source, f"{where}.extra", f"lacks the planner's numbers ({exc})"
                          ) from None

@@ -9,8 +9,9 @@ see it (exact visibility, :func:`nbvplan.coverage.view_counts`) and writes, by t
   ground there (:mod:`nbvplan.segments`, :func:`nbvplan.io.gis.write_coverage_geotiff`);
 - ``.geojson``, ``.kml``: the ground that no camera sees, as WGS84 polygons with their area.
 
-With ``max_gsd_cm`` (``--max-gsd``) every count, layer and table uses the planner's resolution
-rule: a camera counts for a vertex only where its ground sample distance there is at most that.
+With a resolution rule (``CoverageOptions.max_gsd_m``, the planner's) every count, layer and
+table uses it: a camera counts for a vertex only where its ground sample distance there is at
+most that.
 With a search area (``--search-area``, :class:`~nbvplan.runs.inputs.SearchAreaOptions`) they
 count only the vertices inside it: the shares over those, the ground cells whose vertex lies
 inside (the layers cropped to them), the segment tables of ``coverage``, ``plan`` and
@@ -54,7 +55,7 @@ from nbvplan.io.gis import (
     write_unseen_layer,
 )
 from nbvplan.io.mesh import write_ply
-from nbvplan.planner_config import MAX_GSD_M
+from nbvplan.planner_config import PlannerConfig, check_max_gsd_m
 from nbvplan.roi import roi_vertex_ids
 from nbvplan.runs.inputs import (
     NO_FRAME,
@@ -84,14 +85,6 @@ DEFAULT_CELL_M = 0.5
 OUTSIDE_GREY = (128, 128, 128, 255)
 """The colour of the vertices outside the search area in the coverage PLYs."""
 
-def gsd_limit_m(max_gsd_cm: float | None) -> float | None:
-    """The resolution rule of a ``max_gsd_cm`` option (centimetres per pixel, checked: > 0,
-    finite) in metres, as the core takes it; None (off) stays None."""
-    if max_gsd_cm is None:
-        return None
-    return check_number("max_gsd_cm", max_gsd_cm, 0.0, 100.0 * MAX_GSD_M, low_open=True) / 100.0
-
-
 @dataclass(frozen=True)
 class GroundOptions:
     """How the ground is cut into cells and how the probability of detection counts."""
@@ -118,15 +111,15 @@ class CoverageOptions:
     ground: GroundOptions = field(default_factory=GroundOptions)
     n_threads: int | None = None
     """Threads; None = every core. Never changes the counts."""
-    max_gsd_cm: float | None = None
-    """The resolution rule, centimetres per pixel: a camera counts for a vertex only where its
-    ground sample distance there is at most this (as ``plan --max-gsd`` plans); None = off."""
+    max_gsd_m: float | None = None
+    """The resolution rule a camera counts under, as the planner's
+    (:attr:`~nbvplan.planner_config.PlannerConfig.max_gsd_m`); None = off."""
     search_area: SearchAreaOptions = field(default_factory=SearchAreaOptions)
     """Count only there: the shares, the GIS layers and the segment table (the PLY greys the
     vertices outside); none: the whole mesh."""
 
     def __post_init__(self) -> None:
-        gsd_limit_m(self.max_gsd_cm)
+        check_max_gsd_m(self.max_gsd_m)
         if self.n_threads is not None:
             check_integer("n_threads", self.n_threads, 1)
 
@@ -318,12 +311,12 @@ def prepare_plan_segments(path: Path | None, scene: Scene, frame: MeshFrame | No
 
 def write_plan_segments(out_dir: Path, prepared: PlanSegments, scene: Scene,
                         placed: Sequence[Camera], added: Sequence[Camera],
-                        n_threads: int | None, title: str = "",
-                        max_gsd_m: float | None = None) -> tuple[Path, ...]:
+                        rule: PlannerConfig | CoverageOptions, title: str = ""
+                        ) -> tuple[Path, ...]:
     """The table and map of a plan's views (``after``) against the cameras placed before
-    them (``before``), into ``out_dir`` (:func:`write_segment_outputs`); counted under the
-    plan's resolution rule ``max_gsd_m``."""
-    layers, descriptions = camera_layers(scene, placed, added, n_threads, max_gsd_m)
+    them (``before``), into ``out_dir`` (:func:`write_segment_outputs`); counted as
+    :func:`camera_layers` counts under ``rule``."""
+    layers, descriptions = camera_layers(scene, placed, added, rule)
     coverage = prepared.ground.with_layers(layers, descriptions)
     rows = segment_rows(coverage, prepared.segments, prepared.options.p_view,
                         str(prepared.path))
@@ -332,13 +325,17 @@ def write_plan_segments(out_dir: Path, prepared: PlanSegments, scene: Scene,
 
 
 def camera_layers(scene: Scene, placed: Sequence[Camera], added: Sequence[Camera],
-                  n_threads: int | None, max_gsd_m: float | None = None
+                  rule: PlannerConfig | CoverageOptions
                   ) -> tuple[dict[str, np.ndarray], dict[str, str]]:
-    """Per-vertex counts ``before`` (``placed``) and ``after`` (``placed`` + ``added``), with
-    the resolution rule ``max_gsd_m`` (metres; None: off)."""
-    before = view_counts(scene, list(placed), n_threads=n_threads, max_gsd_m=max_gsd_m)
-    after = before + (view_counts(scene, list(added), n_threads=n_threads,
-                                  max_gsd_m=max_gsd_m) if added else 0)
+    """Per-vertex counts ``before`` (``placed``) and ``after`` (``placed`` + ``added``):
+    (N,) int64 each, counted on ``rule.n_threads`` threads under its resolution rule (the
+    plan's :class:`~nbvplan.planner_config.PlannerConfig`, or the coverage's options)."""
+    def counts(cameras):
+        return view_counts(scene, list(cameras), n_threads=rule.n_threads,
+                           max_gsd_m=rule.max_gsd_m)
+
+    before = counts(placed)
+    after = before + (counts(added) if added else 0)
     return ({"before": before, "after": np.asarray(after, dtype=np.int64)},
             {"before": f"the {len(placed)} cameras placed before the planned views",
              "after": f"with the {len(added)} planned views ({len(placed) + len(added)} "
@@ -370,8 +367,7 @@ def run_coverage(mesh: Path, cameras: CameraSource, out: Path, options: Coverage
     ensure_writable_dir(out.parent)
     planned = [r.camera for r in camera_file.cameras if r.role == "planned"]
     others = [r.camera for r in camera_file.cameras if r.role != "planned"]
-    vertex_layers, descriptions = camera_layers(scene, others, planned, options.n_threads,
-                                                gsd_limit_m(options.max_gsd_cm))
+    vertex_layers, descriptions = camera_layers(scene, others, planned, options)
     counts = vertex_layers["after"]
     rows: tuple[SegmentCoverage, ...] = ()
     if ground is not None:

@@ -17,24 +17,22 @@ from pathlib import Path
 
 import numpy as np
 
-from nbvplan.altitude import DEFAULT_MAX_AGL_M
 from nbvplan.camera_presets import camera_preset
-from nbvplan.checks import check_choice, check_integer, check_interval, check_number
+from nbvplan.checks import check_choice, check_integer
 from nbvplan.errors import InputError
-from nbvplan.fitness import FITNESS_KINDS
+from nbvplan.fitness import PriorDiscount
 from nbvplan.io.atomic import ensure_writable_dir
 from nbvplan.io.cameras import CameraFile, CameraRecord, write_camera_file
 from nbvplan.io.checkpoint import UNUSED, input_fingerprint, options_record
 from nbvplan.io.plan_file import plan_camera_file
-from nbvplan.optimize import EvolutionConfig, GenerationStats, SearchBounds
-from nbvplan.planner import PlannerConfig, default_bounds, plan_views
-from nbvplan.planner_config import DEFAULT_ROBUST_COPIES, DEFAULT_SEARCH_VERTICES, Plan, PlannedView
-from nbvplan.pose_box import DEFAULT_AREA_MARGIN_M, DEFAULT_CLEARANCE_M, DEFAULT_PITCH_RANGE_DEG
+from nbvplan.optimize import GenerationStats
+from nbvplan.planner import PlannerConfig, plan_views
+from nbvplan.planner_config import Plan, PlannedView
+from nbvplan.pose_box import PoseBoxOptions
 from nbvplan.roi import ROI_KINDS
 from nbvplan.runs.coverage import (
     GroundOptions,
     check_segments_path,
-    gsd_limit_m,
     prepare_plan_segments,
     write_plan_segments,
 )
@@ -47,82 +45,41 @@ from nbvplan.runs.inputs import (
 from nbvplan.runs.prior import PriorOptions
 from nbvplan.runs.resume import PLAN_NAME, PlanProgress, free_view_names, resume_views
 
-MAX_MARGIN_M = 1e4
-"""Largest margin around the mesh footprint, metres."""
-
 
 @dataclass(frozen=True)
 class PlanOptions:
-    """What ``plan`` plans and how; the defaults are the command line's."""
+    """What ``plan`` plans and how; the defaults are the command line's.
+
+    One tree, in the core's units, each value checked where it is defined: the planner's
+    settings (:class:`~nbvplan.planner_config.PlannerConfig`: the fitness, the search, the
+    resolution rule in metres), the pose box (:class:`~nbvplan.pose_box.PoseBoxOptions`), the
+    scene model, the search area, the lost-person prior, and what is written beside the plan
+    (``segments``, ``ground_cells``). ``select`` shares its pieces
+    (:class:`~nbvplan.runs.select.SelectOptions`), the study the planner's and the pose box's
+    (:class:`~nbvplan.sim.study.StudyConfig`)."""
 
     views: int = 20
     """How many next best views to plan."""
-    fitness: str = "visibility"
-    """One of :data:`~nbvplan.fitness.FITNESS_KINDS`: J_v (visibility) or J_d (geometry)."""
-    area_m: tuple[float, float, float, float] | None = None
-    """Camera x/y bounds (x0, y0, x1, y1), metres; None: the search area's bounding box, else
-    the mesh footprint, grown by ``margin_m``."""
-    margin_m: float = DEFAULT_AREA_MARGIN_M
-    """How far the default x/y bounds extend beyond the search area (else the mesh
-    footprint), metres."""
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    """The fitness and the search's settings. Its ``prior_discount`` stays the default: the
+    planner's discount is ``prior.discount`` with ``ground_cells.p_view``
+    (:meth:`planner_config`), since one probability of detection serves the segment table and
+    the discount."""
+    pose_box: PoseBoxOptions = field(default_factory=PoseBoxOptions)
+    """Where the views may stand and how they may point; without ``pose_box.area_m``, x and y
+    over the search area's bounding box (else the mesh footprint) grown by its margin."""
     search_area: SearchAreaOptions = field(default_factory=SearchAreaOptions)
     """Where the person is searched for: the fitness counts only the vertices of ``roi`` in
-    it, and the default pose box is its bounding box grown by ``margin_m``; the mesh may reach
+    it, and the default pose box is its bounding box grown by the margin; the mesh may reach
     beyond it. None given: the whole mesh."""
-    z_range_m: tuple[float, float] | None = None
-    """Camera altitude band in the mesh frame (a fixed z); None: ``agl_range_m`` or the
-    planner's default band."""
-    agl_range_m: tuple[float, float] | None = None
-    """Camera height above the ground beneath it (the mesh's lowest surface, or the ground
-    model); None: ``z_range_m`` or the default band, terrain-following: from ``clearance_m``
-    above the highest surface within ``DEFAULT_CLEARANCE_RADIUS_M`` (15 m) of the camera,
-    20 m high."""
-    clearance_m: float = DEFAULT_CLEARANCE_M
-    """How far the default band starts above the highest surface (canopy included) within
-    ``DEFAULT_CLEARANCE_RADIUS_M`` of the camera, metres."""
-    max_agl_m: float = DEFAULT_MAX_AGL_M
-    """No default view flies higher than this above the ground beneath it, and
-    ``agl_range_m`` may not reach above it, metres (the drone limit of most countries)."""
-    unknown_clearance_m: float | None = None
-    """None: no view stands over ground the mesh does not cover (:mod:`nbvplan.known_space`);
-    else views may, at least this far above the highest surface within
-    ``DEFAULT_UNKNOWN_RADIUS_M`` (15 m) of the nearest covered cell, metres."""
-    column_clearance_m: float | None = None
-    """With the default band: let views stand below its floor down canopy gaps whose
-    vertical column keeps this distance from every surface, metres (the flight climbs the
-    column); None: never."""
-    pitch_range_deg: tuple[float, float] = DEFAULT_PITCH_RANGE_DEG
-    """Gimbal pitch range, degrees (-90 = nadir)."""
     roi: str = "all"
     """One of :data:`~nbvplan.roi.ROI_KINDS`: the vertices the fitness counts (``ground``
     with a ground model: the model's vertices)."""
     model: SceneModel = field(default_factory=SceneModel)
     """What the planner makes of the mesh: the ground under it and its canopy."""
-    evolution: EvolutionConfig = field(default_factory=EvolutionConfig)
-    """The evolutionary search's settings."""
-    exact: bool = False
-    """Score every candidate exactly (the reference path)."""
-    search_vertices: int = DEFAULT_SEARCH_VERTICES
-    """Vertices the default search scores candidates on (0: every vertex of the region, from
-    the depth table; slower, nearer the exact search on large dense crowns)."""
-    table_grid: int | None = None
-    """Direction bins per side of the default search's depth table (G x G over the sphere);
-    None: the planner's choice for the pose box (:func:`~nbvplan.pose_box.table_grid_for`:
-    32 where the box reaches below the mesh's surface, else 16)."""
-    robust: tuple[float, float] | None = None
-    """(sigma_m, sigma_deg): score each candidate by its mean fitness over ``robust_copies``
-    perturbed copies of its pose (``PlannerConfig.robust``); None: as it is."""
-    robust_copies: int = DEFAULT_ROBUST_COPIES
-    """Perturbed copies per candidate with ``robust``."""
     camera: str | None = None
     """The camera that takes the planned photos: a :data:`~nbvplan.camera_presets.PRESETS`
     name; None: the camera file's intrinsics."""
-    max_gsd_cm: float | None = None
-    """The resolution rule, centimetres per pixel: a view sees a vertex only where its ground
-    sample distance there is at most this, in the fitness, the view counts and the segment
-    table (:attr:`~nbvplan.planner.PlannerConfig.max_gsd_m`); None = off (the paper's rule)."""
-    n_threads: int | None = None
-    """Threads; None = every core. Never changes the plan."""
     seed: int = 0
     """Seed of the search; the same seed gives the same plan."""
     segments: Path | None = None
@@ -137,55 +94,26 @@ class PlanOptions:
         check_integer("views", self.views, 1)
         check_segments_path(self.segments)
         check_integer("seed", self.seed, 0)
-        check_choice("fitness", self.fitness, FITNESS_KINDS)
         check_choice("roi", self.roi, ROI_KINDS)
-        check_integer("search_vertices", self.search_vertices, 0, 1 << 40)
-        if self.table_grid is not None:
-            check_integer("table_grid", self.table_grid, 2, 256)
-        check_number("margin_m", self.margin_m, 0.0, MAX_MARGIN_M)
-        check_number("clearance_m", self.clearance_m, 0.0, 1000.0)
-        check_number("max_agl_m", self.max_agl_m, 0.0, 10_000.0, low_open=True)
-        if self.unknown_clearance_m is not None:
-            check_number("unknown_clearance_m", self.unknown_clearance_m, 0.0, 1000.0)
-        if self.column_clearance_m is not None:
-            check_number("column_clearance_m", self.column_clearance_m, 0.0, 100.0)
-        gsd_limit_m(self.max_gsd_cm)
-        if self.z_range_m is not None and self.agl_range_m is not None:
-            raise InputError("", "agl_range_m", "give `z_range_m` or `agl_range_m`, not both")
-        if self.agl_range_m is not None:
-            low, high = check_interval("agl_range_m", self.agl_range_m, 0.0)
-            if high > self.max_agl_m:
-                raise InputError("", "agl_range_m", f"reaches {high:g} m above ground, over "
-                                 f"the limit of {self.max_agl_m:g} m (`max_agl_m`)")
-        if self.n_threads is not None:
-            check_integer("n_threads", self.n_threads, 1)
-        self.planner_config()  # checks robust and robust_copies
-        # The ranges themselves are checked before anything is loaded.
-        area = self.area_m
-        SearchBounds(x_m=area[0::2] if area else (0, 1), y_m=area[1::2] if area else (0, 1),
-                     z_m=self.z_range_m or (0, 1), pitch_deg=self.pitch_range_deg)
+        check_derived_discount(self.planner)
 
     def planner_config(self) -> PlannerConfig:
-        return PlannerConfig(fitness=self.fitness, n_threads=self.n_threads, exact=self.exact,
-                             evolution=self.evolution, search_vertices=self.search_vertices,
-                             table_grid=self.table_grid,
-                             robust=self.robust, robust_copies=self.robust_copies,
-                             prior_discount=self.prior.planner_discount(
-                                 self.ground_cells.p_view),
-                             max_gsd_m=gsd_limit_m(self.max_gsd_cm))
+        """``planner`` with the prior's discount (``prior.discount``, ``ground_cells.p_view``)."""
+        return planner_with_prior(self.planner, self.prior, self.ground_cells)
 
     def robust_record(self) -> tuple[float, float, int] | None:
         """(sigma_m, sigma_deg, copies) of a robust plan, as plan.json records them."""
-        return None if self.robust is None else (*self.robust, self.robust_copies)
+        robust = self.planner.robust
+        return None if robust is None else (*robust, self.planner.robust_copies)
 
     def fingerprint_options(self, table_grid: int | None = None) -> dict:
         """The options as the resume fingerprint holds them (:func:`options_record`): every
         field but :data:`NOT_IN_FINGERPRINT` and those of no effect here
-        (:meth:`fingerprint_values`), with ``table_grid`` the grid the search uses
+        (:meth:`fingerprint_values`), with ``planner.table_grid`` the grid the search uses
         (:meth:`PlannerConfig.search_table_grid`; None: exact), so that a grid given as the
         one the planner would choose is the same plan."""
-        return options_record(dataclasses.replace(self, table_grid=table_grid),
-                              NOT_IN_FINGERPRINT)
+        planner = dataclasses.replace(self.planner, table_grid=table_grid)
+        return options_record(dataclasses.replace(self, planner=planner), NOT_IN_FINGERPRINT)
 
     def fingerprint_values(self) -> dict[str, object]:
         """For :func:`options_record`: ``p_view`` counts only where it weighs the prior
@@ -194,12 +122,35 @@ class PlanOptions:
         return prior_fingerprint_values(self.prior)
 
 
-NOT_IN_FINGERPRINT = frozenset({"n_threads", "segments", "ground_cells.cell_m"})
+DERIVED_FIELDS = frozenset({"planner.prior_discount"})
+"""The fields of :class:`PlanOptions` (and :class:`~nbvplan.runs.select.SelectOptions`) that
+other fields set (:meth:`PlanOptions.planner_config`): left at their defaults, they are no
+options of their own, and the fingerprint holds the fields that set them."""
+
+
+def check_derived_discount(planner: PlannerConfig) -> None:
+    """Refuse a ``planner.prior_discount`` given in a plan's or a selection's options: the
+    prior's own fields set it (:data:`DERIVED_FIELDS`)."""
+    if planner.prior_discount != PriorDiscount():
+        raise InputError("", "planner.prior_discount", "is set by `prior.discount` and "
+                         "`ground_cells.p_view`; leave it at its default")
+
+
+def planner_with_prior(planner: PlannerConfig, prior: PriorOptions,
+                       ground_cells: GroundOptions) -> PlannerConfig:
+    """``planner`` with the discount of ``prior`` and the POD model's ``p_view``."""
+    return dataclasses.replace(planner,
+                               prior_discount=prior.planner_discount(ground_cells.p_view))
+
+
+NOT_IN_FINGERPRINT = frozenset({"planner.n_threads", "segments", "ground_cells.cell_m",
+                                *DERIVED_FIELDS})
 """The fields of :class:`PlanOptions` (and :class:`~nbvplan.runs.select.SelectOptions`) that
 never change the plan, left out of the resume fingerprint: threads, and the segment table
 written beside the plan (its segments and cells: ``cell_m`` sizes only the table's cells,
-never the fitness, which counts vertices). Every other field counts, but where the options'
-``fingerprint_values`` leave one out for the configuration (:func:`options_record`)."""
+never the fitness, which counts vertices), and the :data:`DERIVED_FIELDS`, held by the fields
+that set them. Every other field counts, but where the options' ``fingerprint_values`` leave
+one out for the configuration (:func:`options_record`)."""
 
 
 def prior_fingerprint_values(prior: PriorOptions) -> dict[str, object]:
@@ -266,13 +217,7 @@ def run_plan(mesh: Path, cameras: CameraSource, options: PlanOptions, out: Path,
     prior = options.prior.densities(inputs.scene, inputs.frame, options.roi)
     prior_record = options.prior.record(options.ground_cells.p_view)
     placed, camera_file = inputs.placed, inputs.camera_file
-    bounds = default_bounds(inputs.scene, options.area_m, options.z_range_m,
-                            options.pitch_range_deg, margin_m=options.margin_m,
-                            agl_range_m=options.agl_range_m, ground=inputs.ground,
-                            clearance_m=options.clearance_m, max_agl_m=options.max_agl_m,
-                            unknown_clearance_m=options.unknown_clearance_m,
-                            column_clearance_m=options.column_clearance_m,
-                            search_area=area)
+    bounds = options.pose_box.bounds(inputs.scene, inputs.ground, area)
     # After the pose box: the fingerprint holds the grid the search uses in it.
     config = options.planner_config()
     table_grid = config.search_table_grid(inputs.scene, bounds)
@@ -309,9 +254,9 @@ def run_plan(mesh: Path, cameras: CameraSource, options: PlanOptions, out: Path,
     if segments is not None:
         written += write_plan_segments(out_dir, segments, inputs.scene,
                                        [r.camera for r in placed],
-                                       [v.camera for v in plan.views], options.n_threads,
+                                       [v.camera for v in plan.views], config,
                                        f"Ground coverage: before and after {len(plan.views)} "
-                                       "planned views", gsd_limit_m(options.max_gsd_cm))
+                                       "planned views")
     return PlanRun(plan, out_dir, written)
 
 

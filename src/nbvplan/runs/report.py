@@ -42,6 +42,7 @@ from nbvplan.flight import plan_route
 from nbvplan.io.atomic import ensure_writable_dir, write_text_atomic
 from nbvplan.io.cameras import CameraRecord, read_camera_file
 from nbvplan.io.mesh import load_scene
+from nbvplan.io.plan_file import recorded_max_gsd_m
 from nbvplan.io.study_file import read_results_json, read_study_config
 from nbvplan.report.html import DEFAULT_MAX_FACES, ReportCamera, ReportInputs, ViewSet, report_html
 from nbvplan.roi import roi_vertex_ids
@@ -154,12 +155,11 @@ class _FolderContent:
 
 
 def _recorded_max_gsd_m(records) -> float | None:
-    """The resolution rule a plan's planned views recorded (``max_gsd_cm``), in metres; None
+    """The resolution rule a plan's planned views recorded, in metres; None
     where they recorded none, or different ones (plans of several runs on one another: then
     every pixel counts, as ``nbvplan coverage`` counts without ``--max-gsd``)."""
-    limits = {r.extra.get("max_gsd_cm") for r in records}
-    limit = limits.pop() if len(limits) == 1 else None
-    return None if limit is None else float(limit) / 100.0
+    limits = {recorded_max_gsd_m(r) for r in records}
+    return limits.pop() if len(limits) == 1 else None
 
 
 def _plan_folder(folder: Path, mesh: Path | None) -> _FolderContent:

@@ -17,22 +17,20 @@ from pathlib import Path
 import numpy as np
 
 from nbvplan.checks import check_choice, check_integer
-from nbvplan.coverage import view_counts
 from nbvplan.errors import InputError
-from nbvplan.fitness import FITNESS_KINDS
 from nbvplan.io.atomic import ensure_writable_dir
-from nbvplan.io.checkpoint import input_fingerprint, options_record
+from nbvplan.io.checkpoint import UNUSED, input_fingerprint, options_record
 from nbvplan.io.mesh import write_ply
 from nbvplan.io.plan_file import write_ranking_csv
 from nbvplan.planner import PlannerConfig, select_views
-from nbvplan.planner_config import Plan, PlannedView
+from nbvplan.planner_config import SEARCH_FIELDS, Plan, PlannedView
 from nbvplan.roi import ROI_KINDS
 from nbvplan.runs.coverage import (
     GroundOptions,
     area_colors,
     area_mask,
+    camera_layers,
     check_segments_path,
-    gsd_limit_m,
     prepare_plan_segments,
     write_plan_segments,
 )
@@ -46,7 +44,9 @@ from nbvplan.runs.inputs import (
 from nbvplan.runs.plan import (
     NOT_IN_FINGERPRINT,
     PlanListener,
+    check_derived_discount,
     input_files,
+    planner_with_prior,
     prior_fingerprint_values,
     source_fingerprint_options,
     write_plan_outputs,
@@ -58,21 +58,21 @@ from nbvplan.scene import Scene
 
 @dataclass(frozen=True)
 class SelectOptions:
-    """What ``select`` picks and how; the defaults are the command line's."""
+    """What ``select`` picks and how; the defaults are the command line's. The pieces are
+    ``plan``'s (:class:`~nbvplan.runs.plan.PlanOptions`), but the pose box: the candidates are
+    where they are."""
 
     views: int = 20
     """How many candidates to pick (fewer when there are fewer)."""
-    fitness: str = "visibility"
-    """One of :data:`~nbvplan.fitness.FITNESS_KINDS`."""
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    """The fitness, its settings, the threads and the resolution rule (which the coverage
+    files and the segment table count under too); brute force ignores the search's settings
+    (:data:`~nbvplan.planner_config.SEARCH_FIELDS`), and the prior's discount is set as
+    ``plan``'s (:meth:`planner_config`)."""
     roi: str = "all"
     """One of :data:`~nbvplan.roi.ROI_KINDS`."""
     model: SceneModel = field(default_factory=SceneModel)
     """What the planner makes of the mesh: the ground under it and its canopy."""
-    n_threads: int | None = None
-    """Threads; None = every core."""
-    max_gsd_cm: float | None = None
-    """The resolution rule, centimetres per pixel (as ``plan``'s): in the fitness, the view
-    counts, the coverage files and the segment table; None = off."""
     segments: Path | None = None
     """Search segments (GeoJSON or KML polygons) to write the table for."""
     ground_cells: GroundOptions = field(default_factory=GroundOptions)
@@ -86,16 +86,19 @@ class SelectOptions:
     def __post_init__(self) -> None:
         check_integer("views", self.views, 1)
         check_segments_path(self.segments)
-        check_choice("fitness", self.fitness, FITNESS_KINDS)
         check_choice("roi", self.roi, ROI_KINDS)
-        gsd_limit_m(self.max_gsd_cm)
-        if self.n_threads is not None:
-            check_integer("n_threads", self.n_threads, 1)
+        check_derived_discount(self.planner)
+
+    def planner_config(self) -> PlannerConfig:
+        """``planner`` with the prior's discount, as ``plan``'s."""
+        return planner_with_prior(self.planner, self.prior, self.ground_cells)
 
     def fingerprint_values(self) -> dict[str, object]:
         """For :func:`~nbvplan.io.checkpoint.options_record`: as ``plan``'s
-        (:func:`~nbvplan.runs.plan.prior_fingerprint_values`)."""
-        return prior_fingerprint_values(self.prior)
+        (:func:`~nbvplan.runs.plan.prior_fingerprint_values`), and the search's settings,
+        which brute force never reads, left out."""
+        return {**prior_fingerprint_values(self.prior),
+                **{f"planner.{name}": UNUSED for name in SEARCH_FIELDS}}
 
 
 @dataclass(frozen=True)
@@ -137,11 +140,7 @@ def run_select(mesh: Path, cameras: CameraSource, candidates: CameraSource,
     pool = [r.camera for r in candidate_file.cameras if r.camera.name not in placed_names]
     if not pool:
         raise InputError(str(candidates.path), "cameras", "every candidate is already placed")
-    max_gsd_m = gsd_limit_m(options.max_gsd_cm)
-    config = PlannerConfig(fitness=options.fitness, n_threads=options.n_threads,
-                           prior_discount=options.prior.planner_discount(
-                               options.ground_cells.p_view),
-                           max_gsd_m=max_gsd_m)
+    config = options.planner_config()
     fingerprint = input_fingerprint(
         "select", [*input_files(mesh, cameras, options.model, options.prior,
                                options.search_area), candidates.path], {
@@ -167,30 +166,29 @@ def run_select(mesh: Path, cameras: CameraSource, candidates: CameraSource,
     written = list(write_plan_outputs(out_dir, plan, camera_file, placed, prior_record))
     write_ranking_csv(out_dir / "ranking.csv", plan)
     written.append(out_dir / "ranking.csv")
-    shares, coverage_files = write_selection_coverage(out_dir, inputs.scene, plan,
-                                                      options.n_threads, max_gsd_m,
+    shares, coverage_files = write_selection_coverage(out_dir, inputs.scene, plan, config,
                                                       area_mask(inputs.scene, area))
     if segments is not None:
         coverage_files += write_plan_segments(
             out_dir, segments, inputs.scene, [r.camera for r in placed],
-            [v.camera for v in plan.views], options.n_threads,
-            f"Ground coverage: before and after {len(plan.views)} selected photos", max_gsd_m)
+            [v.camera for v in plan.views], config,
+            f"Ground coverage: before and after {len(plan.views)} selected photos")
     return SelectRun(plan, len(pool), len(candidate_file.cameras) - len(pool), *shares,
                      out_dir, (*written, *coverage_files))
 
 
-def write_selection_coverage(out_dir: Path, scene: Scene, plan: Plan, n_threads: int | None,
-                             max_gsd_m: float | None = None, inside: np.ndarray | None = None
+def write_selection_coverage(out_dir: Path, scene: Scene, plan: Plan, config: PlannerConfig,
+                             inside: np.ndarray | None = None
                              ) -> tuple[tuple[float, float], tuple[Path, ...]]:
-    """Coverage of the initial cameras and of initial + selected (under the resolution rule
-    ``max_gsd_m``, metres; None: off): a coloured PLY of each and the two top-down pictures
-    side by side; returns the share of vertices each sees. ``inside``: (N,) bool, the vertices
-    in the search area: the shares are theirs, and the PLYs grey the others."""
+    """Coverage of the initial cameras and of initial + selected (counted as
+    :func:`~nbvplan.runs.coverage.camera_layers` counts under ``config``): a coloured PLY of
+    each and the two top-down pictures side by side; returns the share of vertices each sees.
+    ``inside``: (N,) bool, the vertices in the search area: the shares are theirs, and the
+    PLYs grey the others."""
     from nbvplan.report.figures import coverage_figure
 
-    before = view_counts(scene, plan.initial, n_threads=n_threads, max_gsd_m=max_gsd_m)
-    after = before + view_counts(scene, [v.camera for v in plan.views], n_threads=n_threads,
-                                 max_gsd_m=max_gsd_m)
+    layers, _ = camera_layers(scene, plan.initial, [v.camera for v in plan.views], config)
+    before, after = layers["before"], layers["after"]
     scale = max(int(after.max()), 1)
     written = []
     for name, counts in (("coverage_initial.ply", before), ("coverage_selected.ply", after)):
