@@ -21,11 +21,16 @@ here is that study's forest r), each printing one JSON line per forest:
   (:mod:`nbvplan.porous_canopy`: one extinction, or one per cell from the nadir photos' gap
   fraction) and with the optics of an understory no photo shows; each reading's picks judged
   on the true forest at 4 px, beside the study's own J_v and the ring on that forest.
+- ``criterion RESULTS RUN...``: search or criterion? The exact J_v, on the reconstruction, of
+  the views each method of a default study's ``results.json`` flew, in their order, beside
+  their detections at 4 px: the planned views score more J_v than the ring's; if they detect
+  no more, the criterion is the limit, not the search.
 
 Usage: python benchmarks/forest_levers.py levers firstsight 0 1 2
        python benchmarks/forest_levers.py band 0
        python benchmarks/forest_levers.py bodies 0
-       python benchmarks/forest_levers.py porous 0
+       python benchmarks/forest_levers.py porous 0 [--kind "mixed, 450/ha"]
+       python benchmarks/forest_levers.py criterion study/results.json 0 1 2
 
 Cost (2 shared cores, one process per forest): levers 6-25 s per plan; band and bodies about
 1300 s per forest; porous about 70 s per forest.
@@ -60,12 +65,13 @@ STUDY = study.StudyConfig(runs=18, seed=0)
 """The default study whose forests these are (run r is its forest r)."""
 
 
-def study_forest(run: int):
-    """Forest ``run`` of the default study, its nadir grid and its search area."""
-    forest = study.make_forest(STUDY, run)
-    intrinsics = study.study_intrinsics(STUDY)
-    initial = initial_nadir_cameras(forest, intrinsics, STUDY.nadir_altitude_m)
-    return forest, intrinsics, initial, study.study_search_area(STUDY, forest.area_m)
+def study_forest(run: int, config: study.StudyConfig = STUDY):
+    """Forest ``run`` of the default study (or of ``config``), its nadir grid and its search
+    area."""
+    forest = study.make_forest(config, run)
+    intrinsics = study.study_intrinsics(config)
+    initial = initial_nadir_cameras(forest, intrinsics, config.nadir_altitude_m)
+    return forest, intrinsics, initial, study.study_search_area(config, forest.area_m)
 
 
 def levers(variant: str, runs: list[int]) -> None:
@@ -244,12 +250,14 @@ def _understory_optics(canopy, stems_per_m2: float):
     return transmission
 
 
-def porous(run: int, n_candidates: int = 3000) -> None:
+def porous(run: int, kind: str | None = None, n_candidates: int = 3000) -> None:
     """J_v's greedy over fixed candidates on the reconstruction's ground, the canopy read three
     ways: the opaque slab (the planner's model), porous with one extinction, porous with the
     extinction per cell from the nadir photos' gap fraction; the picks judged on the truth.
-    Beside them, the study's own J_v (the search, all vertices) and the ring on this forest."""
+    Beside them, the study's own J_v (the search, all vertices) and the ring on this forest.
+    ``kind``: a forest kind of benchmarks/forest_kinds.py in place of the default forest."""
     import shapely
+    from forest_kinds import KINDS, kind_config
 
     from nbvplan.ground import estimate_ground
     from nbvplan.planning_scene import CanopyModel, planning_scene
@@ -257,7 +265,9 @@ def porous(run: int, n_candidates: int = 3000) -> None:
     from nbvplan.scene import Scene
     from nbvplan.sim.reconstruction import nadir_gap_fraction, reconstruct
 
-    forest, intrinsics, initial, area = study_forest(run)
+    config = STUDY if kind is None else dataclasses.replace(
+        STUDY, forest=kind_config(KINDS[kind], STUDY.forest))
+    forest, intrinsics, initial, area = study_forest(run, config)
     start = time.perf_counter()
     recon = reconstruct(forest.scene, initial)
     mesh = Scene.from_arrays(recon.vertices_m, recon.faces)
@@ -285,9 +295,10 @@ def porous(run: int, n_candidates: int = 3000) -> None:
     }
     _, initial_extents = detect_targets(forest, initial, 1.0, with_extents=True)
     already = initial_extents.max(axis=0, initial=0.0) >= 4
-    out = {"run": run, "points": len(points), "candidates": len(candidates),
+    out = {"run": run, "kind": kind, "points": len(points), "candidates": len(candidates),
            "stems_per_ha": stems * 1e4,
-           "gap_fraction_median": float(np.nanmedian(gap[one_k.thickness_m() > 0]))}
+           "gap_fraction_median": float(np.nanmedian(gap[one_k.thickness_m() > 0])),
+           "gap_fraction_mean": float(np.nanmean(gap[one_k.thickness_m() > 0]))}
     for name, see in readings.items():
         t0 = time.perf_counter()
         rows = _visibility_rows(candidates, points, see)
@@ -298,13 +309,44 @@ def porous(run: int, n_candidates: int = 3000) -> None:
         out[name] = {"true_4px": counts_after(extents >= 4, already, list(range(VIEWS)), VIEWS),
                      "ground_seen_before": float(np.minimum(before, 1).mean()),
                      "seconds": time.perf_counter() - t0}
-    config = dataclasses.replace(STUDY, methods=("visibility", "perimeter-ring"),
+    config = dataclasses.replace(config, methods=("visibility", "perimeter-ring"),
                                  models=("reconstruction",), detect_extent_px=(4,))
     result = study.run_once(config, run, n_threads=1)
     for name, method in result.methods.items():
         out[name] = {"true_4px": list(method.targets_detected[4])}
     out["seconds"] = time.perf_counter() - start
     print(json.dumps(out), flush=True)
+
+
+CRITERION_METHODS = ("visibility on reconstruction", "geometry on reconstruction",
+                     "perimeter-ring", "oblique-grid")
+
+
+def criterion(results_path: str, runs: list[int]) -> None:
+    from nbvplan.camera import Camera
+    from nbvplan.greedy_state import GreedyState
+    from nbvplan.planner import PlannerConfig
+
+    with open(results_path) as file:
+        results = json.load(file)
+    for run in runs:
+        forest, intrinsics, initial, area = study_forest(run)
+        scene, _ = study.planning_model_and_ground(forest, initial, "reconstruction")
+        flown = results["runs"][run]["methods"]
+        out = {"run": run}
+        for name in CRITERION_METHODS:
+            state = GreedyState(scene, initial, PlannerConfig(), "all", search_area=area)
+            gains = []
+            for step, record in enumerate(flown[name]["cameras"], start=1):
+                camera = Camera(record["position_m"], record["pitch_deg"], record["yaw_deg"],
+                                intrinsics)
+                seen = state.visibility.visible(camera)
+                gains.append(state.fitness(camera, seen))
+                state.place(step, camera, seen, gains[-1])
+            detected = flown[name]["targets_detected"]["4"]
+            out[name] = {"jv_after": [float(np.sum(gains[:n])) for n in (5, 10, 20)],
+                         "detected_4px_after": [detected[n] for n in (5, 10, 20)]}
+        print(json.dumps(out), flush=True)
 
 
 def main() -> None:
@@ -315,13 +357,20 @@ def main() -> None:
     lever.add_argument("runs", type=int, nargs="+")
     for name in ("band", "bodies", "porous"):
         sub.add_parser(name).add_argument("run", type=int)
+    sub.choices["porous"].add_argument("--kind", default=None,
+                                       help="a forest kind of benchmarks/forest_kinds.py")
+    crit = sub.add_parser("criterion")
+    crit.add_argument("results")
+    crit.add_argument("runs", type=int, nargs="+")
     args = parser.parse_args()
     if args.experiment == "levers":
         levers(args.variant, args.runs)
     elif args.experiment == "band":
         band(args.run)
+    elif args.experiment == "criterion":
+        criterion(args.results, args.runs)
     elif args.experiment == "porous":
-        porous(args.run)
+        porous(args.run, args.kind)
     else:
         bodies(args.run)
 
