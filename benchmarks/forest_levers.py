@@ -48,7 +48,6 @@ import numpy as np
 import nbvplan.sim.study as study
 from nbvplan.fitness import VisibilityWeights
 from nbvplan.optimize import EvolutionConfig
-from nbvplan.planner import default_bounds
 from nbvplan.search_scoring import cameras_of
 from nbvplan.sim.ceiling import (
     CeilingConfig,
@@ -74,21 +73,25 @@ def study_forest(run: int, config: study.StudyConfig = STUDY):
     return forest, intrinsics, initial, study.study_search_area(config, forest.area_m)
 
 
-def levers(variant: str, runs: list[int]) -> None:
+def levers_config(variant: str) -> study.StudyConfig:
+    """The study of ``levers VARIANT``: J_v and J_d on the reconstruction, with the variant's
+    setting changed in the planner template or the pose box."""
     config = dataclasses.replace(STUDY, methods=("visibility", "geometry"),
                                  models=("reconstruction",), detect_extent_px=(1, 4, 15))
-    planner_config = study.PlannerConfig
     if variant == "firstsight":
-        # The study builds its PlannerConfig itself; this experiment swaps the weights in.
-        study.PlannerConfig = lambda **kw: planner_config(
-            **kw, weights=VisibilityWeights(threshold=0.5, slope=3.0))
-    elif variant == "search4x":
-        config = dataclasses.replace(config, evolution=EvolutionConfig(population=100,
-                                                                       generations=40))
-    elif variant == "pitch10":
-        config = dataclasses.replace(config, pitch_range_deg=(-90.0, -10.0))
-    else:
-        raise SystemExit(f"unknown variant {variant!r}")
+        return dataclasses.replace(config, planner=dataclasses.replace(
+            config.planner, weights=VisibilityWeights(threshold=0.5, slope=3.0)))
+    if variant == "search4x":
+        return dataclasses.replace(config, planner=dataclasses.replace(
+            config.planner, evolution=EvolutionConfig(population=100, generations=40)))
+    if variant == "pitch10":
+        return dataclasses.replace(config, pose_box=dataclasses.replace(
+            config.pose_box, pitch_range_deg=(-90.0, -10.0)))
+    raise SystemExit(f"unknown variant {variant!r}")
+
+
+def levers(variant: str, runs: list[int]) -> None:
+    config = levers_config(variant)
     for run in runs:
         start = time.perf_counter()
         result = study.run_once(config, run, n_threads=1)
@@ -104,8 +107,7 @@ def levers(variant: str, runs: list[int]) -> None:
 
 def band(run: int) -> None:
     forest, intrinsics, initial, area = study_forest(run)
-    bounds = default_bounds(forest.scene, margin_m=STUDY.area_margin_m, search_area=area,
-                            pitch_range_deg=STUDY.pitch_range_deg)
+    bounds = STUDY.pose_box.bounds(forest.scene, search_area=area)
     start = time.perf_counter()
     rng = np.random.default_rng(12345 + run)
     ceiling = CeilingConfig()
@@ -148,8 +150,7 @@ def bodies(run: int, n_candidates: int = 3000, n_draws: int = 4, n_probes: int =
     forest, intrinsics, initial, area = study_forest(run)
     start = time.perf_counter()
     scene, ground = study.planning_model_and_ground(forest, initial, "reconstruction")
-    bounds = default_bounds(scene, ground=ground, margin_m=STUDY.area_margin_m,
-                            search_area=area, pitch_range_deg=STUDY.pitch_range_deg)
+    bounds = STUDY.pose_box.bounds(scene, ground, area)
     rng = np.random.default_rng(777 + run)
     candidates = cameras_of(bounds.repair(bounds.sample(n_candidates, rng)), intrinsics, bounds)
     laid_on = _EstimatedGround(ground)
@@ -273,8 +274,7 @@ def porous(run: int, kind: str | None = None, n_candidates: int = 3000) -> None:
     mesh = Scene.from_arrays(recon.vertices_m, recon.faces)
     ground = estimate_ground(recon.vertices_m, recon.faces)
     slab = planning_scene(mesh, ground, CanopyModel()).scene
-    bounds = default_bounds(slab, ground=ground, margin_m=STUDY.area_margin_m,
-                            search_area=area, pitch_range_deg=STUDY.pitch_range_deg)
+    bounds = STUDY.pose_box.bounds(slab, ground, area)
     rng = np.random.default_rng(777 + run)
     candidates = cameras_of(bounds.repair(bounds.sample(n_candidates, rng)), intrinsics, bounds)
     points = ground.mesh()[0]
@@ -325,7 +325,6 @@ CRITERION_METHODS = ("visibility on reconstruction", "geometry on reconstruction
 def criterion(results_path: str, runs: list[int]) -> None:
     from nbvplan.camera import Camera
     from nbvplan.greedy_state import GreedyState
-    from nbvplan.planner import PlannerConfig
 
     with open(results_path) as file:
         results = json.load(file)
@@ -335,7 +334,8 @@ def criterion(results_path: str, runs: list[int]) -> None:
         flown = results["runs"][run]["methods"]
         out = {"run": run}
         for name in CRITERION_METHODS:
-            state = GreedyState(scene, initial, PlannerConfig(), "all", search_area=area)
+            state = GreedyState(scene, initial, STUDY.method_planner("visibility"), "all",
+                                search_area=area)
             gains = []
             for step, record in enumerate(flown[name]["cameras"], start=1):
                 camera = Camera(record["position_m"], record["pitch_deg"], record["yaw_deg"],

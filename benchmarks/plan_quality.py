@@ -55,7 +55,8 @@ def main() -> None:
     results = {}
     for exact in (False, True):
         start = time.perf_counter()
-        results[exact] = run_study(dataclasses.replace(config, exact=exact), jobs=args.jobs)
+        planner = dataclasses.replace(config.planner, exact=exact)
+        results[exact] = run_study(dataclasses.replace(config, planner=planner), jobs=args.jobs)
         print(f"{'exact' if exact else 'default'} study: {time.perf_counter() - start:.0f} s",
               flush=True)
     before = [initial_log_det(config, run) for run in range(config.runs)]

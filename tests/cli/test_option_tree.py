@@ -9,10 +9,11 @@ import typing
 import pytest
 
 from nbvplan.cli import app
-from nbvplan.cli.fields import FIELD_HELP, TreeField, cm_of_m, numbers_text
+from nbvplan.cli.fields import FIELD_HELP, TreeField, cm_of_m, list_text, numbers_text
 from nbvplan.planner_config import PlannerConfig
 from nbvplan.pose_box import PoseBoxOptions
 from nbvplan.runs.plan import PlanOptions
+from nbvplan.sim.study import StudyConfig
 
 
 def tree_options():
@@ -51,12 +52,35 @@ def test_the_commands_take_their_tree_options_from_it():
             "planner.evolution.population", "prior.discount"} <= by_command["plan"]
     assert {"planner.fitness", "planner.max_gsd_m", "ground_cells.p_view"} <= by_command["select"]
     assert {"max_gsd_m", "ground.cell_m"} <= by_command["coverage"]
-    assert {"max_gsd_cm", "exact", "p_view"} <= by_command["simulate"]
+    # The study's planner template and pose box are the plan's classes: one field, one text.
+    assert {"planner.max_gsd_m", "planner.exact", "planner.prior_discount.p_view",
+            "planner.robust_copies", "planner.evolution.generations",
+            "pose_box.column_clearance_m", "methods", "robust", "ceiling_poses",
+            "forest.area_size_m", "trees_per_hectare"} <= by_command["simulate"]
+    assert {"views", "planner.exact", "seed", "surround_m"} <= by_command["demo"]
+    assert {"trees_per_hectare", "terrain_relief_m", "surround_m"} <= by_command["forest"]
     helps = {}
     for _, _, _, option in TREE_OPTIONS:
         # typer keeps an Annotated option's first name where a default would stand.
         helps.setdefault(option.default, set()).add(option.help)
-    assert len(helps["--max-gsd"]) == len(helps["--exact"]) == len(helps["--p-view"]) == 1
+    for name in ("--max-gsd", "--exact", "--p-view", "--robust-copies", "--prior-discount",
+                 "--column-clearance", "--population", "--surround"):
+        assert len(helps[name]) == 1, name
+
+
+SIMULATE_OWN_OPTIONS = {"out", "crowns", "crown_base", "understory", "search_area", "jobs",
+                        "scheduler", "resume"}
+"""simulate's options that set no one field of its StudyConfig: where the study goes and how
+it runs, the forest's kinds (presets of several fields) and --search-area (a box, a file or
+none: the search area's WKT and whether it cuts the region)."""
+
+
+def test_every_other_simulate_option_is_made_from_the_tree():
+    from nbvplan.cli.sim import simulate
+
+    made = {name for command, name, _, _ in TREE_OPTIONS if command == "simulate"}
+    options = set(inspect.signature(inspect.unwrap(simulate)).parameters)
+    assert options - made == SIMULATE_OWN_OPTIONS
 
 
 def test_the_option_units_are_converted_back_to_the_fields():
@@ -66,3 +90,7 @@ def test_the_option_units_are_converted_back_to_the_fields():
     assert TreeField(PlanOptions, "pose_box.pitch_range_deg", numbers_text).default() == \
         "-90,-20"
     assert TreeField(PlanOptions, "planner.max_gsd_m").owner() == (PlannerConfig, "max_gsd_m")
+    assert TreeField(StudyConfig, "planner.max_gsd_m", cm_of_m).owner() == \
+        (PlannerConfig, "max_gsd_m")
+    assert list_text(StudyConfig().models) == "truth,reconstruction"
+    assert list_text(StudyConfig().detect_extent_px) == "1,4"

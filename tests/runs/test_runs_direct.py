@@ -78,7 +78,9 @@ def test_export_and_report_of_the_plan(toy, planned, tmp_path):
 
 def test_a_tiny_study(tmp_path):
     config = StudyConfig(runs=1, views=1, methods=("random", "visibility"), models=("truth",),
-                         evolution=EvolutionConfig(population=4, generations=0), seed=0)
+                         planner=PlannerConfig(evolution=EvolutionConfig(population=4,
+                                                                         generations=0)),
+                         seed=0)
     run = run_study_folder(config, tmp_path / "s")
     results = json.loads((tmp_path / "s" / "results.json").read_text())
     assert len(results["runs"]) == 1 and run.summary_md

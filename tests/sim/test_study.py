@@ -8,14 +8,17 @@ import pytest
 
 from nbvplan.camera import Camera
 from nbvplan.errors import InputError
+from nbvplan.fitness import PriorDiscount, VisibilityWeights
 from nbvplan.optimize import EvolutionConfig
+from nbvplan.planner_config import PlannerConfig
+from nbvplan.pose_box import PoseBoxOptions
 from nbvplan.scene import FaceLabel
 from nbvplan.sim.forest import (
     ForestConfig,
     generate_forest,
     initial_nadir_cameras,
 )
-from nbvplan.sim.forest_config import island
+from nbvplan.sim.forest_config import ISLAND_FIELDS, island
 from nbvplan.sim.study import (
     ALL_METHODS,
     CEILING_STREAM,
@@ -37,7 +40,12 @@ from nbvplan.sim.study import (
 # island keeps its forests small and flat.
 SMALL_FOREST = island(ForestConfig(area_size_m=(12.0, 12.0), n_targets=8, ground_spacing_m=1.0))
 TINY = StudyConfig(runs=2, views=2, forest=SMALL_FOREST, models=("truth",),
-                   evolution=EvolutionConfig(population=6, generations=1))
+                   planner=PlannerConfig(evolution=EvolutionConfig(population=6, generations=1)))
+
+
+def planned(config: StudyConfig, **changes) -> StudyConfig:
+    """``config`` with these fields of its planner template changed."""
+    return dataclasses.replace(config, planner=dataclasses.replace(config.planner, **changes))
 
 
 def test_cumulative_detection_by_hand():
@@ -171,7 +179,12 @@ def test_unreachable_scheduler_is_an_input_error():
 
 
 def test_a_study_with_a_prior_runs_each_planned_method_with_and_without_it(tmp_path):
-    from nbvplan.io.study_file import read_results_json, study_json, write_results_json
+    from nbvplan.io.study_file import (
+        read_results_json,
+        study_json,
+        summary_markdown,
+        write_results_json,
+    )
     from nbvplan.sim.study import uses_prior
 
     config = dataclasses.replace(TINY, runs=1, methods=("visibility", "oblique-grid"),
@@ -190,11 +203,15 @@ def test_a_study_with_a_prior_runs_each_planned_method_with_and_without_it(tmp_p
     recorded = study_json(config, [result])["config"]
     assert recorded["prior_rings_m"] == [2.0, 4.0, 6.0, 8.0]
     assert (recorded["prior_discount"], recorded["p_view"]) == ("detection", 0.5)
+    # The summary states the template's discount.
+    assert "p = 0.5" in summary_markdown(config, [result])
+    assert "by alpha" in summary_markdown(planned(config, prior_discount=PriorDiscount("alpha")),
+                                          [result])
     from nbvplan.io.study_file import read_study_config
     assert read_study_config(tmp_path / "results.json") == config
     with pytest.raises(InputError, match="other options"):
         read_results_json(tmp_path / "results.json",
-                          dataclasses.replace(config, prior_discount="alpha"))
+                          planned(config, prior_discount=PriorDiscount("alpha")))
     assert read_results_json(tmp_path / "results.json", config)[0].methods.keys() \
         == result.methods.keys()
     with pytest.raises(InputError, match="other options"):
@@ -203,28 +220,88 @@ def test_a_study_with_a_prior_runs_each_planned_method_with_and_without_it(tmp_p
     assert "prior_rings_m" not in study_json(TINY, [])["config"]
     with pytest.raises(InputError, match="prior_rings_m"):
         StudyConfig(prior_rings_m=(3.0, 2.0, 4.0, 5.0))
-    for bad in ({"prior_discount": "koopman"}, {"p_view": 0.0}, {"p_view": 1.5}):
-        with pytest.raises(InputError, match=next(iter(bad))):
-            StudyConfig(**bad)
 
 
 def test_max_gsd_changes_the_planned_views_only_and_is_kept_with_the_results(tmp_path):
     from nbvplan.io.study_file import read_results_json, read_study_config, write_results_json
 
-    config = dataclasses.replace(TINY, runs=1, methods=("visibility", "oblique-grid"),
-                                 max_gsd_cm=3.0)
-    ruled, free = run_once(config, 0), run_once(dataclasses.replace(config, max_gsd_cm=None), 0)
+    config = planned(dataclasses.replace(TINY, runs=1, methods=("visibility", "oblique-grid")),
+                     max_gsd_m=0.03)
+    ruled, free = run_once(config, 0), run_once(planned(config, max_gsd_m=None), 0)
     assert ruled.methods["visibility"].cameras != free.methods["visibility"].cameras
     assert ruled.methods["oblique-grid"].cameras == free.methods["oblique-grid"].cameras
     path = tmp_path / "results.json"
     write_results_json(path, config, [ruled])
+    # In centimetres per pixel in the file, as before the options tree; metres in the core.
+    assert json.loads(path.read_text())["config"]["max_gsd_cm"] == 3.0
     assert read_study_config(path) == config
     assert read_results_json(path, config)[0].methods["visibility"].cameras == \
         ruled.methods["visibility"].cameras
     with pytest.raises(InputError, match="other options"):
-        read_results_json(path, dataclasses.replace(config, max_gsd_cm=4.0))
-    with pytest.raises(InputError, match="max_gsd_cm"):
-        StudyConfig(max_gsd_cm=0.0)
+        read_results_json(path, planned(config, max_gsd_m=0.04))
+
+
+def test_the_planner_template_fills_in_only_what_the_study_sets():
+    config = planned(dataclasses.replace(TINY, robust=(1.0, 2.0)), search_vertices=500,
+                     robust_copies=3)
+    plain = config.method_planner("ground-visibility", n_threads=2)
+    assert (plain.fitness, plain.robust, plain.n_threads) == ("visibility", None, 2)
+    assert dataclasses.replace(plain, fitness="visibility", n_threads=None) == config.planner
+    robust = config.method_planner("geometry", robust=True)
+    assert (robust.fitness, robust.robust, robust.robust_copies) == ("geometry", (1.0, 2.0), 3)
+    for name, value in (("fitness", "geometry"), ("robust", (1.0, 1.0)), ("n_threads", 1)):
+        with pytest.raises(InputError, match=f"planner.{name}"):
+            planned(TINY, **{name: value})
+
+
+# results.json's config as the studies before the options tree wrote it: the planner's and
+# the pose box's settings flat, the resolution rule in centimetres.
+OLD_CONFIG = {
+    "prior_rings_m": [2.0, 4.0, 6.0, 8.0], "prior_discount": "alpha", "p_view": 0.3,
+    "robust": [2.0, 1.5], "robust_copies": 4, "runs": 2, "views": 3,
+    "methods": ["visibility", "random"], "models": ["truth"], "reconstruction_canopy": "slab",
+    "detect_extent_px": [1, 4], "camera": "default", "pose_noise": None, "seed": 7,
+    "nadir_altitude_m": 25.0, "pitch_range_deg": [-90.0, -30.0], "area_margin_m": 10.0,
+    "resolution_scale": 1.0, "exact": True, "max_gsd_cm": 7.0, "column_clearance_m": 5.0,
+    "search_area_roi": True, "flyable_only": True,
+    "forest": {**{k: v for k, v in dataclasses.asdict(SMALL_FOREST).items()
+                  if k not in ISLAND_FIELDS}, "n_targets": 8},
+    "evolution": dataclasses.asdict(EvolutionConfig(population=6, generations=1))}
+
+
+def test_an_old_results_json_reads_back_into_the_tree_and_is_written_as_it_was(tmp_path):
+    from nbvplan.io.study_file import read_results_json, read_study_config, study_json
+
+    path = tmp_path / "results.json"
+    path.write_text(json.dumps({"config": OLD_CONFIG, "runs": []}))
+    assert not {"planner", "pose_box", "max_gsd_m", "margin_m"} & set(OLD_CONFIG)
+    config = read_study_config(path)
+    assert config.planner == PlannerConfig(
+        exact=True, max_gsd_m=0.07, robust_copies=4, prior_discount=PriorDiscount("alpha", 0.3),
+        evolution=EvolutionConfig(population=6, generations=1))
+    assert config.pose_box == PoseBoxOptions(margin_m=10.0, pitch_range_deg=(-90.0, -30.0),
+                                             column_clearance_m=5.0)
+    assert (config.robust, config.seed, config.forest.n_targets) == ((2.0, 1.5), 7, 8)
+    written = study_json(config, [])["config"]
+    assert written == json.loads(json.dumps(OLD_CONFIG))
+    assert list(written) == list(OLD_CONFIG)  # the same keys in the same order
+    assert read_results_json(path, config) == []  # and it resumes
+
+
+def test_other_template_settings_are_kept_only_where_not_the_defaults(tmp_path):
+    from nbvplan.io.study_file import read_study_config, study_json
+
+    assert not {"planner", "pose_box"} & set(study_json(TINY, [])["config"])
+    config = dataclasses.replace(
+        planned(TINY, search_vertices=500, weights=VisibilityWeights(threshold=0.5, slope=3.0)),
+        pose_box=PoseBoxOptions(clearance_m=3.0, agl_range_m=(10.0, 30.0)))
+    recorded = study_json(config, [])["config"]
+    assert recorded["planner"] == {"weights": {"threshold": 0.5, "slope": 3.0},
+                                   "search_vertices": 500}
+    assert recorded["pose_box"] == {"agl_range_m": [10.0, 30.0], "clearance_m": 3.0}
+    path = tmp_path / "results.json"
+    path.write_text(json.dumps(study_json(config, [])))
+    assert read_study_config(path) == config
 
 
 def test_island_studies_record_their_forest_as_before_and_read_back_as_the_island(tmp_path):

@@ -2,7 +2,9 @@
 
 :data:`FIELD_HELP` holds the help of every such option, keyed by the field: the dataclass that
 defines it and the field's name (``(PoseBoxOptions, "margin_m")``), so that ``plan``,
-``select``, ``coverage`` and ``simulate`` show one text for one field. :func:`tree_option`
+``select``, ``coverage``, ``simulate``, ``demo`` and ``forest`` show one text for one field
+(the study's planner and pose box are the plan's classes: ``simulate --exact`` is
+``(PlannerConfig, "exact")``). :func:`tree_option`
 makes a command's option of the field at a dotted path below the command's options class
 (``tree_option(PlanOptions, "pose_box.margin_m", "--margin")``) with that help; the option's
 default is the parameter's, written from the tree (``= PLAN_DEFAULTS.pose_box.margin_m``),
@@ -18,6 +20,7 @@ from dataclasses import dataclass
 import typer
 
 from nbvplan import altitude, known_space
+from nbvplan.fitness import PriorDiscount
 from nbvplan.optimize import EvolutionConfig
 from nbvplan.planner_config import DEFAULT_SEARCH_VERTICES, PlannerConfig
 from nbvplan.pose_box import DEFAULT_BAND_HEIGHT_M, PoseBoxOptions
@@ -26,6 +29,8 @@ from nbvplan.runs.inputs import SceneModel
 from nbvplan.runs.plan import PlanOptions
 from nbvplan.runs.prior import PriorOptions
 from nbvplan.runs.select import SelectOptions
+from nbvplan.sim.ceiling import MIN_CEILING_POSES
+from nbvplan.sim.forest_config import ForestConfig
 from nbvplan.sim.study import StudyConfig
 
 
@@ -43,6 +48,11 @@ def cm_of_m(value: float | None) -> float | None:
 def numbers_text(value: tuple[float, ...] | None) -> str | None:
     """A tuple of numbers as the option's text, ``-90,-20``."""
     return None if value is None else ",".join(f"{v:g}" for v in value)
+
+
+def list_text(value: tuple | None) -> str | None:
+    """A tuple of names or whole numbers as the option's text, ``truth,reconstruction``."""
+    return None if value is None else ",".join(str(v) for v in value)
 
 
 _RADIUS = f"{altitude.DEFAULT_CLEARANCE_RADIUS_M:g}"
@@ -79,6 +89,9 @@ CAMERA_HELP = (
     "The drone camera, a preset (nbvplan cameras presets lists them, e.g. m30t-thermal): the "
     "camera of the planned photos, and of sources without intrinsics (unless --camera-model "
     "gives them).")
+SIM_CAMERA_HELP = (
+    "The drone camera: default (640 x 480, 70 degrees) or a preset (nbvplan cameras presets "
+    "lists them, e.g. m30t-thermal).")
 SEGMENTS_HELP = (
     "Search segments: polygons in GeoJSON or KML (as CalTopo/SARTopo export them); writes a "
     "table per segment of ground area, share seen by >= 1 and >= 3 cameras and probability "
@@ -165,15 +178,67 @@ FIELD_HELP: dict[tuple[type, str], str] = {
         "Koester's ISRID tables); 25 % of the prior in each ring, the last 5 % out to 2 x "
         "R95."),
     (PriorOptions, "discount"): PRIOR_DISCOUNT_HELP,
-    # The coverage's and the study's fields of the same meaning share the planner's texts.
+    # The coverage's fields of the same meaning share the planner's texts; the study's prior
+    # discount (the planner template's) shares the plan's.
     (CoverageOptions, "n_threads"): THREADS_HELP,
     (CoverageOptions, "max_gsd_m"): MAX_GSD_HELP,
-    (StudyConfig, "max_gsd_cm"): MAX_GSD_HELP,
-    (StudyConfig, "exact"): EXACT_HELP,
-    (StudyConfig, "column_clearance_m"): COLUMN_CLEARANCE_HELP,
-    (StudyConfig, "robust_copies"): ROBUST_COPIES_HELP,
-    (StudyConfig, "prior_discount"): PRIOR_DISCOUNT_HELP,
-    (StudyConfig, "p_view"): P_VIEW_HELP,
+    (PriorDiscount, "kind"): PRIOR_DISCOUNT_HELP,
+    (PriorDiscount, "p_view"): P_VIEW_HELP,
+    # The study's own fields and its forest's.
+    (StudyConfig, "runs"): "Independent random forests.",
+    (StudyConfig, "views"): "Views added per method and forest.",
+    (StudyConfig, "methods"): (
+        "Comma-separated methods: visibility, geometry, ground-visibility (J_v on the ground "
+        "only) and the baselines random, nadir, oblique-grid and perimeter-ring (views around "
+        "the area at the planner's lowest height, facing its centre)."),
+    (StudyConfig, "models"): (
+        "What the planned methods plan on, comma-separated: truth (the simulated forest's "
+        "mesh) and/or reconstruction (a 2.5D photogrammetry-like surface of what the nadir "
+        "photos see, with the ground estimated under it). Detection is always judged in the "
+        "true forest."),
+    (StudyConfig, "reconstruction_canopy"): (
+        "How planners read the reconstruction's canopy: slab (over open space between the "
+        "trunks) or mesh (as it is)."),
+    (StudyConfig, "detect_extent_px"): (
+        "Detection criteria, comma-separated: a target counts as detected when one view shows "
+        "at least this many pixels along its longest visible extent (1 = the paper's one "
+        "pixel; 4, 15, 25 = the Johnson criteria's detect, recognise, identify). The summary "
+        "heads with 4 where it is given."),
+    (StudyConfig, "camera"): SIM_CAMERA_HELP,
+    (StudyConfig, "pose_noise"): (
+        "SIGMA_M,SIGMA_DEG: also judge the views as a drone flies them, each pose off by "
+        "Gaussian errors (x, y: SIGMA_M; z: half of it; gimbal pitch and heading: SIGMA_DEG), "
+        "the same errors for every method's k-th view."),
+    (StudyConfig, "prior_rings_m"): (
+        "R25,R50,R75,R95 metres: draw each forest's targets from a lost-person prior of these "
+        "distance rings (25 % of the probability in each of the first three, 20 % in the "
+        "fourth, 5 % out to 2 x R95) about an initial planning point drawn uniformly in the "
+        "area, and run each planned method also with that prior (\"... with prior\")."),
+    (StudyConfig, "robust"): (
+        "SIGMA_M,SIGMA_DEG: also plan every planned method robustly (as plan --robust does), "
+        "its results as METHOD-robust beside the plain ones, from the same seed; with "
+        "--pose-noise both are flown with the same errors."),
+    (StudyConfig, "ceiling_poses"): (
+        "Per forest, also read what is reachable at all from N seeded poses (N >= "
+        f"{MIN_CEILING_POSES}) over the pose box that export could fly on the true forest: "
+        "the ceiling (targets any of them sees), the oracle (the best views of them, knowing "
+        "the targets) and the informed reference (knowing where targets are likely to lie); "
+        "about 2 to 5 minutes per forest at 3000 on one core, stated apart from the study's "
+        "time."),
+    (StudyConfig, "seed"): "Study seed (forests and searches).",
+    (ForestConfig, "area_size_m"): (
+        "W,D: the forest's area in metres (the 6 x 6 nadir grid spreads over it)."),
+    (ForestConfig, "trees_per_hectare"): "Tree density.",
+    (ForestConfig, "terrain_relief_m"): (
+        "Terrain relief amplitude in metres, 0 to 100: 2 makes gentle terrain (slopes of "
+        "about 27 degrees), 30 hills (7 to 22 m of height over the 30 m area, slopes up to "
+        "about 40 degrees; the hills' wavelength grows with the relief)."),
+    (ForestConfig, "surround_m"): (
+        "Metres of forest beyond the search area on every side: trees, terrain and "
+        "understory go on at the same density and kind; the targets stay inside the area. "
+        "The default puts the planner's pose box (the area and its "
+        f"{PoseBoxOptions().margin_m:g} m margin) over forest; 0 is the paper's island, with "
+        "nothing around it."),
 }
 """The help of each option that sets a field, keyed by (the class defining the field, its
 name); texts in the option's units, naming options (the CLI's words)."""

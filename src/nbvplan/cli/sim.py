@@ -1,8 +1,11 @@
 """``nbvplan forest``, ``render``, ``simulate`` and ``demo``: the simulator and the study.
 
 ``simulate`` and ``demo`` parse their options into a :class:`~nbvplan.sim.study.StudyConfig`
-and call :func:`nbvplan.runs.study.run_study_folder`; ``forest`` and ``render`` are small
-enough to call the simulator and the file writers themselves.
+(its planner template and pose box the plan's classes, in the core's units: ``--max-gsd``'s
+centimetres become metres in :func:`nbvplan.cli.common.gsd_limit_m`) and call
+:func:`nbvplan.runs.study.run_study_folder`; every option that sets a field of it takes its
+default from the tree and its help from :data:`nbvplan.cli.fields.FIELD_HELP`. ``forest`` and
+``render`` are small enough to call the simulator and the file writers themselves.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from nbvplan.cli.common import (
     ResumeOption,
     camera_source,
     console,
+    gsd_limit_m,
     handles_input_errors,
     option_errors,
     out_console,
@@ -39,10 +43,17 @@ from nbvplan.cli.common import (
     search_area_options,
     warnings_as_lines,
 )
-from nbvplan.cli.fields import tree_option
+from nbvplan.cli.fields import (
+    SIM_CAMERA_HELP,
+    cm_of_m,
+    list_text,
+    numbers_text,
+    tree_option,
+)
 from nbvplan.errors import InputError
+from nbvplan.fitness import PriorDiscount
 from nbvplan.optimize import EvolutionConfig
-from nbvplan.sim.ceiling import MIN_CEILING_POSES
+from nbvplan.pose_box import PoseBoxOptions
 from nbvplan.sim.forest import DEFAULT_NADIR_ALTITUDE_M, ForestConfig
 from nbvplan.sim.forest_config import (
     CROWN_BASE_KINDS,
@@ -61,7 +72,7 @@ area's GeoJSON and for missions; any other serves as well."""
 FOREST_DEFAULTS = ForestConfig()
 STUDY_DEFAULTS = StudyConfig()
 _study = functools.partial(tree_option, StudyConfig)
-EVOLUTION_DEFAULTS = EvolutionConfig()
+_forest = functools.partial(tree_option, ForestConfig)
 FOREST_OPTION_NAMES = {"n_targets": "--targets", "terrain_relief_m": "--relief",
                        "trees_per_hectare": "--trees-per-ha", "altitude_m": "--altitude"}
 STUDY_OPTION_NAMES = {"methods": "--fitness", "models": "--model",
@@ -77,25 +88,17 @@ DEMO_MODELS = ("truth", "reconstruction")
 
 Crowns = StrEnum("Crowns", {kind: kind for kind in CROWN_KINDS})
 CrownBase = StrEnum("CrownBase", {kind: kind for kind in CROWN_BASE_KINDS})
-TreesOption = Annotated[float, typer.Option("--trees-per-ha", help="Tree density.")]
-ReliefOption = Annotated[float, typer.Option(
-    "--relief", help="Terrain relief amplitude in metres, 0 to 100: 2 makes gentle terrain "
-    "(slopes of about 27 degrees), 30 hills (7 to 22 m of height over the 30 m area, slopes "
-    "up to about 40 degrees; the hills' wavelength grows with the relief).")]
+TreesOption = Annotated[float, _forest("trees_per_hectare", "--trees-per-ha")]
+ReliefOption = Annotated[float, _forest("terrain_relief_m", "--relief")]
 CrownsOption = Annotated[Crowns, typer.Option(
     "--crowns", help="mixed (the calibrated default), broadleaf (wide crowns of flat leaves) "
     "or conifer (narrow, tall, dense cones).")]
-CameraOption = Annotated[str, typer.Option(
-    "--camera", help="The drone camera: default (640 x 480, 70 degrees) or a preset "
-    "(nbvplan cameras presets lists them, e.g. m30t-thermal).")]
+CameraOption = Annotated[str, typer.Option("--camera", help=SIM_CAMERA_HELP)]
+"""The camera of ``forest``'s nadir grid: the study's camera (``simulate --camera``)."""
 CrownBaseOption = Annotated[CrownBase, typer.Option(
     "--crown-base", help="Crown base heights: default (2.5-5 m), low (1.5-3 m: little open "
     "space under the crowns) or high (4-7 m).")]
-SurroundOption = Annotated[float, typer.Option(
-    "--surround", help="Metres of forest beyond the search area on every side: trees, "
-    "terrain and understory go on at the same density and kind; the targets stay inside the "
-    "area. The default puts the planner's pose box (the area and its 15 m margin) over "
-    "forest; 0 is the paper's island, with nothing around it.")]
+SurroundOption = Annotated[float, _forest("surround_m", "--surround")]
 UnderstoryOption = Annotated[str, typer.Option(
     "--understory", help="What lies under the crowns: none (the paper's clean trunk space), "
     "light, default (25 % of the ground under shrubs and regeneration 0.2-2 m tall, dead "
@@ -271,59 +274,42 @@ def _file_stem(name: str) -> str:
 @handles_input_errors
 def simulate(
     out: OutFolderOption,
-    runs: Annotated[int, typer.Option("--runs", help="Independent random forests.")
-                    ] = STUDY_DEFAULTS.runs,
-    views: Annotated[int, typer.Option("--views", help="Views added per method and forest.")
-                     ] = STUDY_DEFAULTS.views,
-    fitness: Annotated[str, typer.Option(
-        "--fitness", help="Comma-separated methods: visibility, geometry, ground-visibility "
-        "(J_v on the ground only) and the baselines random, nadir, oblique-grid and "
-        "perimeter-ring (views around the area at the planner's lowest height, facing its "
-        "centre).")
-    ] = ",".join(STUDY_DEFAULTS.methods),
-    model: Annotated[str, typer.Option(
-        "--model", help="What the planned methods plan on, comma-separated: truth (the "
-        "simulated forest's mesh) and/or reconstruction (a 2.5D photogrammetry-like surface "
-        "of what the nadir photos see, with the ground estimated under it). Detection is "
-        "always judged in the true forest.")] = ",".join(STUDY_DEFAULTS.models),
-    canopy: Annotated[str, typer.Option(
-        "--canopy", help="How planners read the reconstruction's canopy: slab (over open "
-        "space between the trunks) or mesh (as it is).")
-    ] = STUDY_DEFAULTS.reconstruction_canopy,
-    detect_extent: Annotated[str, typer.Option(
-        "--detect-extent", help="Detection criteria, comma-separated: a target counts as "
-        "detected when one view shows at least this many pixels along its longest visible "
-        "extent (1 = the paper's one pixel; 4, 15, 25 = the Johnson criteria's detect, "
-        "recognise, identify). The summary heads with 4 where it is given.")
-    ] = ",".join(str(e) for e in STUDY_DEFAULTS.detect_extent_px),
-    camera: CameraOption = STUDY_DEFAULTS.camera,
-    max_gsd: Annotated[float | None, _study("max_gsd_cm", "--max-gsd", metavar="CM")
-                       ] = STUDY_DEFAULTS.max_gsd_cm,
+    runs: Annotated[int, _study("runs", "--runs")] = STUDY_DEFAULTS.runs,
+    views: Annotated[int, _study("views", "--views")] = STUDY_DEFAULTS.views,
+    fitness: Annotated[str, _study("methods", "--fitness", to_option=list_text)
+                       ] = list_text(STUDY_DEFAULTS.methods),
+    model: Annotated[str, _study("models", "--model", to_option=list_text)
+                     ] = list_text(STUDY_DEFAULTS.models),
+    canopy: Annotated[str, _study("reconstruction_canopy", "--canopy")
+                      ] = STUDY_DEFAULTS.reconstruction_canopy,
+    detect_extent: Annotated[str, _study("detect_extent_px", "--detect-extent",
+                                         to_option=list_text)
+                             ] = list_text(STUDY_DEFAULTS.detect_extent_px),
+    camera: Annotated[str, _study("camera", "--camera")] = STUDY_DEFAULTS.camera,
+    max_gsd: Annotated[float | None, _study("planner.max_gsd_m", "--max-gsd", metavar="CM",
+                                            to_option=cm_of_m)
+                       ] = cm_of_m(STUDY_DEFAULTS.planner.max_gsd_m),
     column_clearance: Annotated[float | None, _study(
-        "column_clearance_m", "--column-clearance", metavar="M", show_default=False)
-    ] = STUDY_DEFAULTS.column_clearance_m,
-    pose_noise: Annotated[str | None, typer.Option(
-        "--pose-noise", help="SIGMA_M,SIGMA_DEG: also judge the views as a drone flies them, "
-        "each pose off by Gaussian errors (x, y: SIGMA_M; z: half of it; gimbal pitch and "
-        "heading: SIGMA_DEG), the same errors for every method's k-th view.")] = None,
-    prior_rings: Annotated[str | None, typer.Option(
-        "--prior-rings", help="R25,R50,R75,R95 metres: draw each forest's targets from a "
-        "lost-person prior of these distance rings (25 % of the probability in each of the "
-        "first three, 20 % in the fourth, 5 % out to 2 x R95) about an initial planning point "
-        "drawn uniformly in the area, and run each planned method also with that prior "
-        "(\"... with prior\").")] = None,
-    prior_discount: Annotated[PriorDiscountKind, _study("prior_discount", "--prior-discount")
-                              ] = PriorDiscountKind[STUDY_DEFAULTS.prior_discount],
-    p_view: Annotated[float, _study("p_view", "--p-view")] = STUDY_DEFAULTS.p_view,
-    area_size: Annotated[str, typer.Option(
-        "--area-size", help="W,D: the forest's area in metres (the 6 x 6 nadir grid spreads "
-        "over it).")] = ",".join(f"{v:g}" for v in FOREST_DEFAULTS.area_size_m),
-    robust: Annotated[str | None, typer.Option(
-        "--robust", help="SIGMA_M,SIGMA_DEG: also plan every planned method robustly (as plan "
-        "--robust does), its results as METHOD-robust beside the plain ones, from the same "
-        "seed; with --pose-noise both are flown with the same errors.")] = None,
-    robust_copies: Annotated[int, _study("robust_copies", "--robust-copies")
-                             ] = STUDY_DEFAULTS.robust_copies,
+        "pose_box.column_clearance_m", "--column-clearance", metavar="M", show_default=False)
+    ] = STUDY_DEFAULTS.pose_box.column_clearance_m,
+    pose_noise: Annotated[str | None, _study("pose_noise", "--pose-noise",
+                                             to_option=numbers_text)
+                          ] = numbers_text(STUDY_DEFAULTS.pose_noise),
+    prior_rings: Annotated[str | None, _study("prior_rings_m", "--prior-rings",
+                                              to_option=numbers_text)
+                           ] = numbers_text(STUDY_DEFAULTS.prior_rings_m),
+    prior_discount: Annotated[PriorDiscountKind, _study("planner.prior_discount.kind",
+                                                        "--prior-discount")
+                              ] = PriorDiscountKind[STUDY_DEFAULTS.planner.prior_discount.kind],
+    p_view: Annotated[float, _study("planner.prior_discount.p_view", "--p-view")
+                      ] = STUDY_DEFAULTS.planner.prior_discount.p_view,
+    area_size: Annotated[str, _study("forest.area_size_m", "--area-size",
+                                     to_option=numbers_text)
+                         ] = numbers_text(STUDY_DEFAULTS.forest.area_size_m),
+    robust: Annotated[str | None, _study("robust", "--robust", to_option=numbers_text)
+                      ] = numbers_text(STUDY_DEFAULTS.robust),
+    robust_copies: Annotated[int, _study("planner.robust_copies", "--robust-copies")
+                             ] = STUDY_DEFAULTS.planner.robust_copies,
     trees_per_ha: TreesOption = FOREST_DEFAULTS.trees_per_hectare,
     relief: ReliefOption = FOREST_DEFAULTS.terrain_relief_m,
     crowns: CrownsOption = Crowns.mixed,
@@ -338,26 +324,21 @@ def simulate(
         "GeoJSON/KML file, placed as nbvplan forest places a forest by default; none: every "
         "vertex of the mesh counts (the pose box stays the area's).", show_default=False)
     ] = None,
-    population: Annotated[int, typer.Option("--population", help="EA population size.")
-                          ] = EVOLUTION_DEFAULTS.population,
-    generations: Annotated[int, typer.Option("--generations", help="EA generations.")
-                           ] = EVOLUTION_DEFAULTS.generations,
+    population: Annotated[int, _study("planner.evolution.population", "--population")
+                          ] = STUDY_DEFAULTS.planner.evolution.population,
+    generations: Annotated[int, _study("planner.evolution.generations", "--generations")
+                           ] = STUDY_DEFAULTS.planner.evolution.generations,
     jobs: Annotated[int | None, typer.Option("--jobs", help="Parallel runs (default: all "
                                                             "cores).")] = None,
     scheduler: Annotated[str | None, typer.Option(
         "--scheduler", help="Dask scheduler address, e.g. tcp://host:8786 (needs "
         "nbvplan[cluster]).")] = None,
-    exact: Annotated[bool, _study("exact", "--exact")] = STUDY_DEFAULTS.exact,
-    ceiling: Annotated[int | None, typer.Option(
-        "--ceiling", metavar="N", help=f"Per forest, also read what is reachable at all from N "
-        f"seeded poses (N >= {MIN_CEILING_POSES}) over the pose box that export could fly on "
-        "the true forest: the ceiling (targets any of them sees), the oracle (the best views "
-        "of them, knowing the targets) and the informed reference (knowing where targets are "
-        "likely to lie); about 2 to 5 minutes per forest at 3000 on one core, stated apart "
-        "from the study's time.", show_default=False)] = None,
+    exact: Annotated[bool, _study("planner.exact", "--exact")] = STUDY_DEFAULTS.planner.exact,
+    ceiling: Annotated[int | None, _study("ceiling_poses", "--ceiling", metavar="N",
+                                          show_default=False)
+                       ] = STUDY_DEFAULTS.ceiling_poses,
     resume: ResumeOption = False,
-    seed: Annotated[int, typer.Option("--seed", help="Study seed (forests and searches).")
-                    ] = STUDY_DEFAULTS.seed,
+    seed: Annotated[int, _study("seed", "--seed")] = STUDY_DEFAULTS.seed,
 ) -> None:
     """Run the paper's simulated study: planned views against baselines on random forests.
 
@@ -370,17 +351,19 @@ def simulate(
     with option_errors(STUDY_OPTION_NAMES):
         forest_config = dataclasses.replace(
             forest_config, area_size_m=parse_numbers(area_size, 2, "--area-size"))
-        config = dataclasses.replace(
-            _study_config(runs, views, _parse_methods(fitness), population, generations, seed,
-                          exact),
-            models=_parse_list(model), reconstruction_canopy=canopy, forest=forest_config,
+        planner = dataclasses.replace(
+            _study_planner(population, generations, exact), robust_copies=robust_copies,
+            prior_discount=PriorDiscount(prior_discount.value, p_view),
+            max_gsd_m=gsd_limit_m(max_gsd))
+        config = StudyConfig(
+            runs=runs, views=views, methods=_parse_methods(fitness), models=_parse_list(model),
+            reconstruction_canopy=canopy, forest=forest_config,
             detect_extent_px=_parse_extents(detect_extent), camera=camera,
             pose_noise=parse_numbers(pose_noise, 2, "--pose-noise"),
             prior_rings_m=parse_numbers(prior_rings, 4, "--prior-rings"),
-            robust=parse_numbers(robust, 2, "--robust"), robust_copies=robust_copies,
-            prior_discount=prior_discount.value, p_view=p_view, max_gsd_cm=max_gsd,
-            column_clearance_m=column_clearance, ceiling_poses=ceiling,
-            **_study_search_area(search_area))
+            robust=parse_numbers(robust, 2, "--robust"), planner=planner,
+            pose_box=PoseBoxOptions(column_clearance_m=column_clearance),
+            ceiling_poses=ceiling, seed=seed, **_study_search_area(search_area))
         if jobs is not None:
             check_integer("jobs", jobs, 1)
     command = "nbvplan simulate " + " ".join(a for a in sys.argv[2:] if a != "--resume") \
@@ -392,13 +375,11 @@ def simulate(
 @handles_input_errors
 def demo(
     out: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("demo-out"),
-    views: Annotated[int, typer.Option("--views", help="Views planned per fitness.")
-                     ] = STUDY_DEFAULTS.views,
-    exact: Annotated[bool, _study("exact", "--exact")] = STUDY_DEFAULTS.exact,
+    views: Annotated[int, _study("views", "--views")] = STUDY_DEFAULTS.views,
+    exact: Annotated[bool, _study("planner.exact", "--exact")] = STUDY_DEFAULTS.planner.exact,
     surround: SurroundOption = FOREST_DEFAULTS.surround_m,
     understory: UnderstoryOption = UNDERSTORY_DEFAULT,
-    seed: Annotated[int, typer.Option("--seed", help="Seed of the forest and the searches.")
-                    ] = STUDY_DEFAULTS.seed,
+    seed: Annotated[int, _study("seed", "--seed")] = STUDY_DEFAULTS.seed,
 ) -> None:
     """One simulated forest: both fitness functions and J_v on the ground, planned on the
     true forest and on the reconstruction of its nadir photos, and the baselines.
@@ -410,10 +391,10 @@ def demo(
                                    FOREST_DEFAULTS.terrain_relief_m, Crowns.mixed,
                                    CrownBase.default, surround, understory)
     with option_errors(STUDY_OPTION_NAMES):
-        config = dataclasses.replace(
-            _study_config(1, views, DEMO_METHODS, EVOLUTION_DEFAULTS.population,
-                          EVOLUTION_DEFAULTS.generations, seed, exact), models=DEMO_MODELS,
-            forest=forest_config)
+        evolution = STUDY_DEFAULTS.planner.evolution
+        config = StudyConfig(runs=1, views=views, methods=DEMO_METHODS, models=DEMO_MODELS,
+                             forest=forest_config, seed=seed, planner=_study_planner(
+                                 evolution.population, evolution.generations, exact))
     world = ("" if (surround, understory) == (FOREST_DEFAULTS.surround_m, UNDERSTORY_DEFAULT)
              else f" --surround {surround:g} --understory {understory}")
     _run_study(out, config, None, None, f"nbvplan demo --views {views} --seed {seed}"
@@ -455,10 +436,11 @@ def _parse_methods(text: str) -> tuple[str, ...]:
     return methods
 
 
-def _study_config(runs, views, methods, population, generations, seed, exact) -> StudyConfig:
-    return StudyConfig(runs=runs, views=views, methods=methods, seed=seed, exact=exact,
-                       evolution=EvolutionConfig(population=population,
-                                                 generations=generations))
+def _study_planner(population: int, generations: int, exact: bool):
+    """The study's planner template with the search options of ``simulate`` and ``demo``."""
+    return dataclasses.replace(
+        STUDY_DEFAULTS.planner, exact=exact,
+        evolution=EvolutionConfig(population=population, generations=generations))
 
 
 def _run_study(out: Path, config: StudyConfig, jobs, scheduler, command,

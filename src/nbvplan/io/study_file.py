@@ -1,22 +1,37 @@
-"""A study's results as ``results.json`` (every number) and ``summary.md`` (the table)."""
+"""A study's results as ``results.json`` (every number) and ``summary.md`` (the table).
+
+results.json's ``config`` keeps the keys and units of the studies before the options tree
+(``StudyConfig.planner`` and ``StudyConfig.pose_box``): the planner's settings flat
+(``exact``, ``evolution``, the resolution rule as ``max_gsd_cm``, centimetres per pixel,
+``robust_copies`` and the prior's ``prior_discount`` and ``p_view`` where they apply), the
+pose box's as ``area_margin_m``, ``pitch_range_deg`` and ``column_clearance_m``; any other
+field of either that differs from its default under ``planner`` or ``pose_box``. This module
+converts both ways (:data:`PLANNER_KEYS`, :data:`POSE_BOX_KEYS`), so that the files of older
+studies read back, resume and report as they did.
+"""
 
 from __future__ import annotations
 
 import json
 from collections.abc import Sequence
-from dataclasses import asdict
+from dataclasses import asdict, fields, is_dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from nbvplan.camera import Camera
 from nbvplan.errors import InputError
+from nbvplan.fitness import PriorDiscount
 from nbvplan.io.atomic import write_text_atomic
+from nbvplan.optimize import EvolutionConfig
+from nbvplan.planner_config import PlannerConfig
+from nbvplan.pose_box import PoseBoxOptions
 from nbvplan.sim.ceiling import CeilingResult
 from nbvplan.sim.forest_config import ISLAND_FIELDS
 from nbvplan.sim.study import (
     FLIGHT_SAFETY,
     PLANNED_METHODS,
+    STUDY_SET_FIELDS,
     MethodResult,
     RunResult,
     StudyConfig,
@@ -31,6 +46,18 @@ SUMMARY_VIEWS = (0, 5, 10, 20)
 BEFORE_FLYABLE_CHECK = {"flyable_only": False}
 """What a results.json without the field was computed with: every view counted (the studies
 before the check); a study with the check records it."""
+PLANNER_KEYS = ("exact", "max_gsd_cm", "robust_copies", "prior_discount", "p_view",
+                "evolution")
+"""The keys of results.json's ``config`` that hold the planner template's settings
+(:func:`_config_json` writes them, :func:`_planner_of_json` reads them back)."""
+POSE_BOX_KEYS = {"area_margin_m": "margin_m", "pitch_range_deg": "pitch_range_deg",
+                 "column_clearance_m": "column_clearance_m"}
+"""The keys of results.json's ``config`` that hold pose-box settings -> their fields of
+:class:`~nbvplan.pose_box.PoseBoxOptions`."""
+_OWN_KEYS = frozenset({*STUDY_SET_FIELDS, "exact", "max_gsd_m", "robust_copies",
+                       "prior_discount", "evolution"})
+"""The planner fields results.json holds under their own keys, or that the study sets (not
+recorded): the rest go under ``planner`` where they differ from their defaults."""
 
 
 def summary_views(n_views: int) -> list[int]:
@@ -43,14 +70,41 @@ def _camera_json(camera: Camera) -> dict:
             "pitch_deg": camera.pitch_deg, "yaw_deg": camera.yaw_deg}
 
 
+def _non_defaults(options, skip) -> dict:
+    """The fields of the dataclass ``options`` (not named in ``skip``) that differ from their
+    defaults, as plain JSON types."""
+    default, values = type(options)(), asdict(options)
+    return {f.name: values[f.name] for f in fields(options)
+            if f.name not in skip and getattr(options, f.name) != getattr(default, f.name)}
+
+
+def _rebuilt(cls, mapping: dict):
+    """The dataclass ``cls`` of a mapping :func:`_non_defaults` wrote (its nested dataclasses
+    and tuples rebuilt)."""
+    default = cls()
+    values = {}
+    for name, value in mapping.items():
+        kind = getattr(default, name)
+        values[name] = (type(kind)(**value) if is_dataclass(kind) else
+                        tuple(value) if isinstance(value, list) else value)
+    return cls(**values)
+
+
 def _config_json(config: StudyConfig) -> dict:
+    planner, box = config.planner, config.pose_box
+    discount = planner.prior_discount
     # The prior and the robust options only where set: results.json of studies without them
     # stay as they were, and resume.
     prior = ({} if config.prior_rings_m is None
              else {"prior_rings_m": list(config.prior_rings_m),
-                   "prior_discount": config.prior_discount, "p_view": config.p_view})
+                   "prior_discount": discount.kind, "p_view": discount.p_view})
     robust = {} if config.robust is None else {"robust": list(config.robust),
-                                               "robust_copies": config.robust_copies}
+                                               "robust_copies": planner.robust_copies}
+    # Any other setting of the planner or the pose box only where it is not the default:
+    # every study before the options tree had the defaults, and its file stays as it was.
+    others = {key: value for key, value in (
+        ("planner", _non_defaults(planner, _OWN_KEYS)),
+        ("pose_box", _non_defaults(box, {*POSE_BOX_KEYS.values()}))) if value}
     # Through JSON once, so that it compares equal to what a reader gets back.
     return json.loads(json.dumps({**prior, **robust,
         "runs": config.runs, "views": config.views, "methods": list(config.methods),
@@ -58,13 +112,16 @@ def _config_json(config: StudyConfig) -> dict:
         "detect_extent_px": list(config.detect_extent_px), "camera": config.camera,
         "pose_noise": None if config.pose_noise is None else list(config.pose_noise),
         "seed": config.seed, "nadir_altitude_m": config.nadir_altitude_m,
-        "pitch_range_deg": list(config.pitch_range_deg), "area_margin_m": config.area_margin_m,
-        "resolution_scale": config.resolution_scale, "exact": config.exact,
-        # The resolution rule only when on: results of studies without it still resume.
-        **({} if config.max_gsd_cm is None else {"max_gsd_cm": config.max_gsd_cm}),
+        "pitch_range_deg": list(box.pitch_range_deg), "area_margin_m": box.margin_m,
+        "resolution_scale": config.resolution_scale, "exact": planner.exact,
+        # The resolution rule only when on: results of studies without it still resume. In
+        # centimetres per pixel, as the studies before the options tree wrote it (to 1e-9 cm:
+        # the metres' float gives back the centimetres given).
+        **({} if planner.max_gsd_m is None
+           else {"max_gsd_cm": round(100.0 * planner.max_gsd_m, 9)}),
         # Likewise the columns down canopy gaps.
-        **({} if config.column_clearance_m is None
-           else {"column_clearance_m": config.column_clearance_m}),
+        **({} if box.column_clearance_m is None
+           else {"column_clearance_m": box.column_clearance_m}),
         # The search area where one is given; its ROI rule always, so that a study planned
         # before the planned methods kept to the area is not continued by ones that do.
         **({} if config.search_area is None else {"search_area": config.search_area}),
@@ -77,7 +134,27 @@ def _config_json(config: StudyConfig) -> dict:
         # island studies (every study before them) stay as they were, and resume.
         "forest": {key: value for key, value in asdict(config.forest).items()
                    if key not in ISLAND_FIELDS or value != ISLAND_FIELDS[key]},
-        "evolution": asdict(config.evolution)}))
+        "evolution": asdict(planner.evolution), **others}))
+
+
+def _planner_of_json(config: dict) -> PlannerConfig:
+    """The planner template of a results.json's ``config`` (:func:`_config_json`'s keys; a
+    file without a key had its default)."""
+    default = PlannerConfig()
+    cm = config.get("max_gsd_cm")
+    discount = PriorDiscount(config.get("prior_discount", default.prior_discount.kind),
+                             config.get("p_view", default.prior_discount.p_view))
+    return replace(
+        _rebuilt(PlannerConfig, config.get("planner", {})),
+        exact=config.get("exact", default.exact), max_gsd_m=None if cm is None else cm / 100.0,
+        robust_copies=config.get("robust_copies", default.robust_copies),
+        prior_discount=discount, evolution=EvolutionConfig(**config["evolution"]))
+
+
+def _pose_box_of_json(config: dict) -> PoseBoxOptions:
+    """The pose box of a results.json's ``config`` (:data:`POSE_BOX_KEYS` and ``pose_box``)."""
+    recorded = {field: config[key] for key, field in POSE_BOX_KEYS.items() if key in config}
+    return _rebuilt(PoseBoxOptions, {**config.get("pose_box", {}), **recorded})
 
 
 def study_json(config: StudyConfig, results: Sequence[RunResult], wall_s: float | None = None
@@ -172,7 +249,6 @@ def read_study_config(path: str | Path) -> StudyConfig:
     InputError
         Naming the file and ``config``: unreadable, or a configuration this version cannot build.
     """
-    from nbvplan.optimize import EvolutionConfig
     from nbvplan.sim.forest import ForestConfig
 
     source = str(path)
@@ -189,11 +265,12 @@ def read_study_config(path: str | Path) -> StudyConfig:
         return {k: tuple(v) if isinstance(v, list) else v for k, v in mapping.items()}
 
     try:
+        nested = {"forest", "planner", "pose_box", *PLANNER_KEYS, *POSE_BOX_KEYS}
         top = {**BEFORE_FLYABLE_CHECK, **tuples({k: v for k, v in config.items()
-                                                 if k not in ("forest", "evolution")})}
+                                                 if k not in nested})}
         forest = ForestConfig(**{**ISLAND_FIELDS, **tuples(config["forest"])})
-        return StudyConfig(**top, forest=forest,
-                           evolution=EvolutionConfig(**config["evolution"]))
+        return StudyConfig(**top, forest=forest, planner=_planner_of_json(config),
+                           pose_box=_pose_box_of_json(config))
     except InputError as error:
         raise InputError(source, f"config.{error.field}", error.message) from None
     except (KeyError, TypeError, ValueError) as exc:
@@ -251,18 +328,19 @@ def summary_markdown(config: StudyConfig, results: Sequence[RunResult],
         lines += [f"Wall time: {wall_s:.0f} s{ceiling}", ""]
     if config.prior_rings_m is not None:
         rings = ", ".join(f"{r:g}" for r in config.prior_rings_m)
-        discount = (f"by detection: w (1 - p)^m after m views, p = {config.p_view:g}"
-                    if config.prior_discount == "detection" else "by alpha: w alpha(m)")
+        rule = config.planner.prior_discount
+        discount = (f"by detection: w (1 - p)^m after m views, p = {rule.p_view:g}"
+                    if rule.kind == "detection" else "by alpha: w alpha(m)")
         lines += [f"Targets drawn from a lost-person prior: rings R25, R50, R75, R95 = {rings} m "
                   "about an initial planning point drawn uniformly in each forest's area "
                   "(25 % of the probability in each of the first three rings, 20 % in the "
                   "fourth, 5 % out to 2 x R95). Methods \"with prior\" weight every vertex's "
                   f"fitness term by the same prior, discounted {discount}; the others plan "
                   "without it, from the same seed.", ""]
-    if config.max_gsd_cm is not None:
+    if config.planner.max_gsd_m is not None:
         lines += [f"Planned with the resolution rule: a view sees a vertex only at a ground "
-                  f"sample distance of at most {config.max_gsd_cm:g} cm (detection is judged "
-                  "by rendered pixels).", ""]
+                  f"sample distance of at most {100.0 * config.planner.max_gsd_m:g} cm "
+                  "(detection is judged by rendered pixels).", ""]
     headline = headline_extent_px(config)
     lines += _seen_table(results, views, headline)
     if headline != 1:
@@ -397,7 +475,7 @@ def _robust_table(config: StudyConfig, results: Sequence[RunResult]) -> list[str
     sigma_m, sigma_deg = config.robust
     flown = config.pose_noise is not None
     header = (f"Plain against robust plans (pose errors of {sigma_m:g} m and {sigma_deg:g} "
-              f"degrees, {config.robust_copies} copies): targets seen after N added views, "
+              f"degrees, {config.planner.robust_copies} copies): targets seen after N added views, "
               "mean over runs")
     if flown:
         header += (f", as planned and as flown with pose errors of {config.pose_noise[0]:g} m "

@@ -231,7 +231,7 @@ def _study_folder(folder: Path, mesh: Path | None) -> _FolderContent:
         title=f"nbvplan study: {folder.resolve().name}", scene=scene, initial=initial,
         view_sets=tuple(view_sets), render_scene=render_scene,
         face_target_ids=face_target_ids, mesh_source=mesh_source,
-        max_gsd_m=None if config.max_gsd_cm is None else config.max_gsd_cm / 100.0)
+        max_gsd_m=config.planner.max_gsd_m)
 
 
 def _with_coverage(content: _FolderContent, on_task: TaskStarter) -> _FolderContent:

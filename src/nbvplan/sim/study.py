@@ -18,11 +18,19 @@ With ``StudyConfig.prior_rings_m`` the targets are drawn from a lost-person prio
 rings about an initial planning point drawn uniformly in each forest's area,
 :func:`nbvplan.sim.forest.generate_forest`), and each planned method runs twice from the same
 seed: without the prior and with it (``"... with prior"``: every vertex's fitness term weighted
-by the same prior, :mod:`nbvplan.prior`, discounted by ``StudyConfig.prior_discount``).
+by the same prior, :mod:`nbvplan.prior`, discounted as the planner template's
+``prior_discount`` says).
+
+The planned methods' settings are one :class:`~nbvplan.planner_config.PlannerConfig`, the
+study's template (``StudyConfig.planner``, in the core's units), and their pose box one
+:class:`~nbvplan.pose_box.PoseBoxOptions` (``StudyConfig.pose_box``), each checked where it
+is defined; the study fills in only what it sets per method, variant and run
+(:data:`STUDY_SET_FIELDS`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -31,20 +39,16 @@ import numpy as np
 
 from nbvplan.camera import Camera, Intrinsics
 from nbvplan.camera_presets import camera_preset
-from nbvplan.checks import check_choice, check_integer, check_number
+from nbvplan.checks import check_choice, check_integer
 from nbvplan.errors import InputError
-from nbvplan.fitness import PriorDiscount
 from nbvplan.flight import SafetyConfig, flyable_points
 from nbvplan.ground import GroundModel, estimate_ground
-from nbvplan.optimize import EvolutionConfig
-from nbvplan.planner import PlannerConfig, default_bounds, plan_views
-from nbvplan.planner_config import DEFAULT_ROBUST_COPIES, MAX_GSD_M
+from nbvplan.planner import PlannerConfig, plan_views
 from nbvplan.planning_scene import CanopyModel, planning_scene
-from nbvplan.pose_box import DEFAULT_AREA_MARGIN_M, DEFAULT_PITCH_RANGE_DEG
+from nbvplan.pose_box import PoseBoxOptions
 from nbvplan.pose_noise import check_pose_noise, perturbed_poses
 from nbvplan.prior import check_rings
 from nbvplan.scene import Scene
-from nbvplan.segments import DEFAULT_P_VIEW
 from nbvplan.sim.baselines import (
     oblique_grid_views,
     perimeter_ring_views,
@@ -94,6 +98,10 @@ PRIOR_SUFFIX = " with prior"
 """A planned method's result name when its fitness was weighted by the lost-person prior."""
 ROBUST_SUFFIX = "-robust"
 """A planned method's name when it planned robustly (``StudyConfig.robust``)."""
+STUDY_SET_FIELDS = ("fitness", "robust", "n_threads")
+"""The fields of the planner template (``StudyConfig.planner``) the study sets itself: the
+fitness per method (:data:`PLANNED_METHODS`), the pose error per variant (plain, or
+``StudyConfig.robust``) and the threads per run; the template leaves them at their defaults."""
 
 
 def result_name(method: str, model: str, prior: bool = False, robust: bool = False) -> str:
@@ -136,11 +144,9 @@ class StudyConfig:
     1-2 degrees); None: only as planned."""
     robust: tuple[float, float] | None = None
     """(sigma_m, sigma_deg): also plan every planned method robustly
-    (``PlannerConfig.robust``), its results under the method's name with
-    :data:`ROBUST_SUFFIX`, from the same seed as the plain plan; with ``pose_noise`` both
-    are flown with the same errors. None: plain plans only."""
-    robust_copies: int = DEFAULT_ROBUST_COPIES
-    """Perturbed copies per candidate of the robust plans."""
+    (``PlannerConfig.robust``, with the template's ``robust_copies``), its results under the
+    method's name with :data:`ROBUST_SUFFIX`, from the same seed as the plain plan; with
+    ``pose_noise`` both are flown with the same errors. None: plain plans only."""
     camera: str = "default"
     """The camera every view of the study flies: ``default`` (the simulator's 640 x 480,
     70 degrees) or a :data:`~nbvplan.camera_presets.PRESETS` name. A thermal preset renders the
@@ -155,47 +161,37 @@ class StudyConfig:
     :class:`~nbvplan.planning_scene.CanopyModel`) or ``mesh`` (as it is)."""
     forest: ForestConfig = field(default_factory=ForestConfig)
     """The random forest of each run (its seed comes from the study's)."""
-    evolution: EvolutionConfig = field(default_factory=EvolutionConfig)
-    """Search settings of the planned methods."""
-    exact: bool = False
-    """Plan with the exact search (rays to every vertex for every candidate) instead of the
-    default sampled search."""
-    max_gsd_cm: float | None = None
-    """The planned methods' resolution rule, centimetres per pixel: they plan as if a view saw
-    a vertex only where its ground sample distance there is at most this
-    (:attr:`~nbvplan.planner.PlannerConfig.max_gsd_m`); None = off. Detection is still judged
-    by rendered pixels; the baselines do not change."""
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    """The planned methods' settings, a template in the core's units (the search, ``exact``,
+    the resolution rule in metres per pixel, the robust plans' ``robust_copies``, the prior's
+    ``prior_discount``, ...): each plan takes it with the fields of :data:`STUDY_SET_FIELDS`
+    filled in. The resolution rule changes what the planned
+    methods plan for only; detection is still judged by rendered pixels, and the baselines do
+    not change."""
+    pose_box: PoseBoxOptions = field(default_factory=PoseBoxOptions)
+    """The pose box of the planned and random views (and of the perimeter ring and the
+    ceiling): by default the search area's bounding box grown by its ``margin_m``, the
+    terrain-following band over the mesh each plans on, its ``pitch_range_deg``; with
+    ``column_clearance_m`` also down canopy gaps whose column keeps that distance from every
+    surface of that mesh."""
     nadir_altitude_m: float = DEFAULT_NADIR_ALTITUDE_M
     """Altitude of the initial grid and of the nadir and oblique baselines, above ground."""
-    pitch_range_deg: tuple[float, float] = DEFAULT_PITCH_RANGE_DEG
-    """Gimbal pitch range of the planned and random views."""
-    area_margin_m: float = DEFAULT_AREA_MARGIN_M
-    """How far outside the search area's bounding box the planned and random views may stand,
-    metres."""
     search_area: str | None = None
     """The search area in the forest's mesh frame, as the WKT of a Polygon or MultiPolygon
     (metres); None: the forest's own area, ``Forest.area_m``, where its targets lie. The pose
-    box of the planned and random views is its bounding box grown by ``area_margin_m``."""
+    box of the planned and random views is its bounding box grown by the pose box's
+    ``margin_m``."""
     search_area_roi: bool = True
     """The planned methods count only the vertices in the search area (``ground-visibility``:
     the ground in it), so that where the forest goes on beyond the area they do not chase
     what lies outside; False: every vertex of the mesh they plan on, as before."""
-    column_clearance_m: float | None = None
-    """Let the planned views stand below the default floor down canopy gaps whose vertical
-    column keeps this distance from every surface of the mesh they plan on
-    (:func:`nbvplan.planner.default_bounds`); None: never."""
     resolution_scale: float = 1.0
     """Render resolution for detection, relative to the default 640 x 480."""
     prior_rings_m: tuple[float, float, float, float] | None = None
     """(r25, r50, r75, r95) metres: draw each forest's targets from a lost-person prior of
     these rings about an IPP drawn uniformly in its area, and run each planned method with and
-    without that prior; None: targets uniformly under the crowns, no prior."""
-    prior_discount: str = "detection"
-    """With ``prior_rings_m``: how the methods with the prior discount a vertex's weight by the
-    views that saw it (:class:`~nbvplan.fitness.PriorDiscount`)."""
-    p_view: float = DEFAULT_P_VIEW
-    """... and, for ``detection``, the probability that one view seeing a vertex detects a
-    person there."""
+    without that prior (discounted by the views that saw a vertex as ``planner``'s
+    ``prior_discount`` says); None: targets uniformly under the crowns, no prior."""
     ceiling_poses: int | None = None
     """Per forest, also read the ceiling, the oracle and the informed reference from this many
     safe poses on the true forest (:mod:`nbvplan.sim.ceiling`; at least
@@ -237,7 +233,6 @@ class StudyConfig:
             if not any(m in PLANNED_METHODS for m in self.methods):
                 raise InputError("", "robust", "needs a planned method ("
                                  f"{', '.join(PLANNED_METHODS)})")
-        check_integer("robust_copies", self.robust_copies, 1, 1000)
         extents = self.detect_extent_px
         if (not isinstance(extents, tuple) or not extents
                 or tuple(sorted(set(extents))) != extents):
@@ -245,10 +240,12 @@ class StudyConfig:
                              f"least one, got {extents!r}")
         for extent in extents:
             check_integer("detect_extent_px", extent, 1, 10_000)
-        if self.max_gsd_cm is not None:
-            check_number("max_gsd_cm", self.max_gsd_cm, 0.0, 100.0 * MAX_GSD_M, low_open=True)
-        if not (0.0 <= self.area_margin_m <= 1000.0):
-            raise InputError("", "area_margin_m", "must be in [0, 1000] metres")
+        template = PlannerConfig()
+        for name in STUDY_SET_FIELDS:
+            if getattr(self.planner, name) != getattr(template, name):
+                raise InputError("", f"planner.{name}", "the study sets it for each plan; "
+                                 "leave it at its default" + (" (to plan robustly too, set "
+                                 "`robust`)" if name == "robust" else ""))
         if self.search_area is not None:
             study_search_area(self, (0.0, 0.0, *self.forest.area_size_m))
         if not (self.resolution_scale > 0):
@@ -262,12 +259,15 @@ class StudyConfig:
         if not isinstance(self.flyable_only, bool):
             raise InputError("", "flyable_only", f"must be true or false, got "
                              f"{self.flyable_only!r}")
-        PriorDiscount(self.prior_discount, self.p_view)
 
-    @property
-    def planner_discount(self) -> PriorDiscount:
-        """The prior discount of the methods planned with the prior."""
-        return PriorDiscount(self.prior_discount, self.p_view)
+    def method_planner(self, method: str, robust: bool = False,
+                       n_threads: int | None = None) -> PlannerConfig:
+        """The planner settings of the planned ``method`` (one of :data:`PLANNED_METHODS`):
+        the template with its fitness, the pose error of the robust plans where ``robust``,
+        and ``n_threads``."""
+        return dataclasses.replace(self.planner, fitness=PLANNED_METHODS[method][0],
+                                   robust=self.robust if robust else None,
+                                   n_threads=n_threads)
 
 
 @dataclass(frozen=True)
@@ -414,11 +414,8 @@ def run_once(config: StudyConfig, run: int, n_threads: int | None = 1,
     search_area = study_search_area(config, forest.area_m)
     # The pose box is the search area's bounding box grown by the margin, wherever the forest
     # ends; the planned methods count only what lies in the area.
-    box = dict(margin_m=config.area_margin_m, search_area=search_area,
-               pitch_range_deg=config.pitch_range_deg,
-               column_clearance_m=config.column_clearance_m)
     counted = search_area if config.search_area_roi else None
-    bounds = default_bounds(forest.scene, **box)
+    bounds = config.pose_box.bounds(forest.scene, search_area=search_area)
     initial_pixels, initial_extents = detect_targets(forest, initial, config.resolution_scale,
                                                      with_extents=True)
     results: dict[str, MethodResult] = {}
@@ -426,7 +423,7 @@ def run_once(config: StudyConfig, run: int, n_threads: int | None = 1,
         scene, ground = planning_model_and_ground(forest, initial, model,
                                                   config.reconstruction_canopy)
         model_bounds = (bounds if model == "truth" else
-                        default_bounds(scene, ground=ground, **box))
+                        config.pose_box.bounds(scene, ground, search_area))
         # Baselines plan on nothing: once is enough.
         variants = [(method, False, False) for method in config.methods
                     if method in PLANNED_METHODS or model == config.models[0]]
@@ -445,16 +442,9 @@ def run_once(config: StudyConfig, run: int, n_threads: int | None = 1,
             fitness: tuple[float, ...] = ()
             histories: tuple = ()
             if method in PLANNED_METHODS:
-                kind, roi = PLANNED_METHODS[method]
-                planner = PlannerConfig(fitness=kind, evolution=config.evolution,
-                                        n_threads=n_threads, exact=config.exact,
-                                        robust=config.robust if robust else None,
-                                        robust_copies=config.robust_copies,
-                                        prior_discount=config.planner_discount,
-                                        max_gsd_m=None if config.max_gsd_cm is None
-                                        else config.max_gsd_cm / 100.0)
                 plan = plan_views(scene, initial, intrinsics, config.views, model_bounds, rng,
-                                  planner, roi=roi, search_area=counted,
+                                  config.method_planner(method, robust, n_threads),
+                                  roi=PLANNED_METHODS[method][1], search_area=counted,
                                   prior=(forest.target_prior.density(scene.vertices_m)
                                          if with_prior else None),
                                   on_view=None if on_view is None else
