@@ -21,6 +21,9 @@ here is that study's forest r), each printing one JSON line per forest:
   (:mod:`nbvplan.porous_canopy`: one extinction, or one per cell from the nadir photos' gap
   fraction) and with the optics of an understory no photo shows; each reading's picks judged
   on the true forest at 4 px, beside the study's own J_v and the ring on that forest.
+- ``porous_search RUN``: the opaque slab and the gap-fraction canopy of ``porous`` read by
+  the evolutionary search itself (the study's settings, the same seed for both), 20 views on
+  the area's ground; the views judged on the truth at 4 px.
 - ``criterion RESULTS RUN...``: search or criterion? The exact J_v, on the reconstruction, of
   the views each method of a default study's ``results.json`` flew, in their order, beside
   their detections at 4 px: the planned views score more J_v than the ring's; if they detect
@@ -30,10 +33,12 @@ Usage: python benchmarks/forest_levers.py levers firstsight 0 1 2
        python benchmarks/forest_levers.py band 0
        python benchmarks/forest_levers.py bodies 0
        python benchmarks/forest_levers.py porous 0 [--kind "mixed, 450/ha"]
+       python benchmarks/forest_levers.py porous_search 0 [--kind "conifer, high bases"]
        python benchmarks/forest_levers.py criterion study/results.json 0 1 2
 
 Cost (2 shared cores, one process per forest): levers 6-25 s per plan; band and bodies about
-1300 s per forest; porous about 70 s per forest.
+1300 s per forest; porous about 70 s per forest;
+porous_search about 250 s per forest.
 """
 
 from __future__ import annotations
@@ -251,12 +256,27 @@ def _understory_optics(canopy, stems_per_m2: float):
     return transmission
 
 
-def porous(run: int, kind: str | None = None, n_candidates: int = 3000) -> None:
-    """J_v's greedy over fixed candidates on the reconstruction's ground, the canopy read three
-    ways: the opaque slab (the planner's model), porous with one extinction, porous with the
-    extinction per cell from the nadir photos' gap fraction; the picks judged on the truth.
-    Beside them, the study's own J_v (the search, all vertices) and the ring on this forest.
-    ``kind``: a forest kind of benchmarks/forest_kinds.py in place of the default forest."""
+@dataclasses.dataclass
+class _CanopySetting:
+    """One forest's planning inputs on its reconstruction and the readings of its canopy."""
+
+    config: study.StudyConfig
+    forest: object
+    intrinsics: object
+    initial: list
+    bounds: object
+    points: np.ndarray
+    """(P, 3) the reconstruction's ground vertices in the search area."""
+    readings: dict
+    """name -> see(origin (3,), targets (M, 3)) -> (M,) chances in [0, 1]."""
+    stems: float
+    gap: np.ndarray
+    one_k: object
+
+
+def _canopy_readings(run: int, kind: str | None) -> _CanopySetting:
+    """Forest ``run`` (of ``kind``), its reconstruction's pose box and ground, and each
+    reading of its canopy (see :func:`porous`)."""
     import shapely
     from forest_kinds import KINDS, kind_config
 
@@ -269,14 +289,11 @@ def porous(run: int, kind: str | None = None, n_candidates: int = 3000) -> None:
     config = STUDY if kind is None else dataclasses.replace(
         STUDY, forest=kind_config(KINDS[kind], STUDY.forest))
     forest, intrinsics, initial, area = study_forest(run, config)
-    start = time.perf_counter()
     recon = reconstruct(forest.scene, initial)
     mesh = Scene.from_arrays(recon.vertices_m, recon.faces)
     ground = estimate_ground(recon.vertices_m, recon.faces)
     slab = planning_scene(mesh, ground, CanopyModel()).scene
     bounds = STUDY.pose_box.bounds(slab, ground, area)
-    rng = np.random.default_rng(777 + run)
-    candidates = cameras_of(bounds.repair(bounds.sample(n_candidates, rng)), intrinsics, bounds)
     points = ground.mesh()[0]
     points = points[shapely.intersects_xy(area, points[:, 0], points[:, 1])]
     one_k = porous_canopy(mesh, ground)
@@ -293,6 +310,63 @@ def porous(run: int, kind: str | None = None, n_candidates: int = 3000) -> None:
         "porous_k05": porous_canopy(mesh, ground, extinction_per_m=0.5).transmission,
         "porous_gap": per_cell.transmission,
     }
+    return _CanopySetting(config, forest, intrinsics, initial, bounds, points, readings, stems,
+                          gap, one_k)
+
+
+def porous_search(run: int, kind: str | None = None) -> None:
+    """The opaque slab and the gap-fraction canopy read by the evolutionary search itself (the
+    study's search settings, the same seed for both), not by a greedy over fixed poses: each
+    view maximises the soft J_v over the area's ground vertices; the views judged on the
+    truth at 4 px."""
+    from nbvplan.optimize import evolve
+
+    start = time.perf_counter()
+    setting = _canopy_readings(run, kind)
+    weights = VisibilityWeights()
+    _, initial_extents = detect_targets(setting.forest, setting.initial, 1.0, with_extents=True)
+    already = initial_extents.max(axis=0, initial=0.0) >= 4
+    out = {"run": run, "kind": kind}
+    for name in ("opaque", "porous_gap"):
+        t0 = time.perf_counter()
+        see = setting.readings[name]
+        counts = _visibility_rows(setting.initial, setting.points, see).sum(axis=0)
+        counts = counts.astype(np.float64)
+        rng = np.random.default_rng(4242 + run)
+        placed = []
+        for _ in range(VIEWS):
+            alpha = weights.alpha(counts).astype(np.float32)
+
+            def objective(genes, alpha=alpha, see=see):
+                cameras = cameras_of(genes, setting.intrinsics, setting.bounds)
+                return _visibility_rows(cameras, setting.points, see) @ alpha
+
+            result = evolve(objective, setting.bounds, setting.config.planner.evolution, rng)
+            camera = cameras_of(np.array([result.genes]), setting.intrinsics, setting.bounds)[0]
+            placed.append(camera)
+            counts += _visibility_rows([camera], setting.points, see)[0]
+        _, extents = detect_targets(setting.forest, placed, 1.0, with_extents=True)
+        out[name] = {"true_4px": counts_after(extents >= 4, already, list(range(VIEWS)), VIEWS),
+                     "seconds": time.perf_counter() - t0}
+    out["seconds"] = time.perf_counter() - start
+    print(json.dumps(out), flush=True)
+
+
+def porous(run: int, kind: str | None = None, n_candidates: int = 3000) -> None:
+    """J_v's greedy over fixed candidates on the reconstruction's ground, the canopy read three
+    ways: the opaque slab (the planner's model), porous with one extinction, porous with the
+    extinction per cell from the nadir photos' gap fraction; the picks judged on the truth.
+    Beside them, the study's own J_v (the search, all vertices) and the ring on this forest.
+    ``kind``: a forest kind of benchmarks/forest_kinds.py in place of the default forest."""
+    start = time.perf_counter()
+    setting = _canopy_readings(run, kind)
+    config, forest, intrinsics, initial = (setting.config, setting.forest, setting.intrinsics,
+                                           setting.initial)
+    points, readings, gap, one_k = setting.points, setting.readings, setting.gap, setting.one_k
+    stems = setting.stems
+    rng = np.random.default_rng(777 + run)
+    candidates = cameras_of(setting.bounds.repair(setting.bounds.sample(n_candidates, rng)),
+                            intrinsics, setting.bounds)
     _, initial_extents = detect_targets(forest, initial, 1.0, with_extents=True)
     already = initial_extents.max(axis=0, initial=0.0) >= 4
     out = {"run": run, "kind": kind, "points": len(points), "candidates": len(candidates),
@@ -355,9 +429,10 @@ def main() -> None:
     lever = sub.add_parser("levers")
     lever.add_argument("variant", choices=("firstsight", "search4x", "pitch10"))
     lever.add_argument("runs", type=int, nargs="+")
-    for name in ("band", "bodies", "porous"):
+    for name in ("band", "bodies", "porous", "porous_search"):
         sub.add_parser(name).add_argument("run", type=int)
-    sub.choices["porous"].add_argument("--kind", default=None,
+    for name in ("porous", "porous_search"):
+        sub.choices[name].add_argument("--kind", default=None,
                                        help="a forest kind of benchmarks/forest_kinds.py")
     crit = sub.add_parser("criterion")
     crit.add_argument("results")
@@ -371,6 +446,8 @@ def main() -> None:
         criterion(args.results, args.runs)
     elif args.experiment == "porous":
         porous(args.run, args.kind)
+    elif args.experiment == "porous_search":
+        porous_search(args.run, args.kind)
     else:
         bodies(args.run)
 
