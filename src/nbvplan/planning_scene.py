@@ -146,18 +146,32 @@ def canopy_top_m(scene: Scene, ground: GroundModel) -> np.ndarray:
     return heights.reshape(ground.shape)
 
 
-def _underside(scene: Scene, ground: GroundModel, canopy: CanopyModel
-               ) -> tuple[np.ndarray, np.ndarray]:
-    """The canopy's underside as a height grid mesh: ground + fraction x canopy height where
-    the canopy stands high enough (normals down: it is seen from below)."""
+def canopy_volume_m(scene: Scene, ground: GroundModel, canopy: CanopyModel
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """(underside, top): two (ny, nx) float64 grids on ``ground``'s samples, metres, mesh
+    frame: the canopy's volume as the slab reads it, from the ground plus
+    ``crown_base_fraction`` of the canopy's height up to the mesh's top surface
+    (:func:`canopy_top_m`); both NaN where the surface stands less than ``min_canopy_m`` above
+    the ground, or either is unknown. The slab's underside and the porous canopy's volume
+    (:mod:`nbvplan.porous_canopy`) are this one reading."""
     top = canopy_top_m(scene, ground)
     height = top - ground.heights_m
     with np.errstate(invalid="ignore"):
         canopy_cells = np.isfinite(height) & (height >= canopy.min_canopy_m)
-    if canopy.crown_base_fraction == 0.0 or not canopy_cells.any():
-        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
     underside = np.where(canopy_cells, ground.heights_m + canopy.crown_base_fraction * height,
                          np.nan)
+    return underside, np.where(canopy_cells, top, np.nan)
+
+
+def _underside(scene: Scene, ground: GroundModel, canopy: CanopyModel
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """The canopy's underside as a height grid mesh: ground + fraction x canopy height where
+    the canopy stands high enough (normals down: it is seen from below)."""
+    if canopy.crown_base_fraction == 0.0:
+        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
+    underside, _ = canopy_volume_m(scene, ground, canopy)
+    if not np.isfinite(underside).any():
+        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
     vertices, faces = heightfield_mesh(ground.origin_m, ground.cell_m, underside)
     return vertices, faces[:, ::-1].copy()
 

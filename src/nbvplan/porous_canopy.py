@@ -30,7 +30,7 @@ import numpy as np
 from nbvplan.checks import check_number
 from nbvplan.errors import InputError
 from nbvplan.ground import GroundModel
-from nbvplan.planning_scene import CanopyModel, canopy_top_m
+from nbvplan.planning_scene import CanopyModel, canopy_volume_m
 from nbvplan.scene import Scene
 
 DEFAULT_EXTINCTION_PER_M = 2.0
@@ -132,12 +132,7 @@ def porous_canopy(scene: Scene, ground: GroundModel, canopy: CanopyModel | None 
     extinction_per_m : k, 1 / metres: one number, or an (ny, nx) grid (e.g.
         :func:`extinction_from_gap_fraction`)
     """
-    canopy = CanopyModel() if canopy is None else canopy
-    top = canopy_top_m(scene, ground)
-    height = top - ground.heights_m
-    with np.errstate(invalid="ignore"):
-        in_canopy = np.isfinite(height) & (height >= canopy.min_canopy_m)
-    base = np.where(in_canopy, ground.heights_m + canopy.crown_base_fraction * height, np.nan)
+    base, top = canopy_volume_m(scene, ground, CanopyModel() if canopy is None else canopy)
     if np.ndim(extinction_per_m) == 0:
         k = np.full(ground.shape, check_number("extinction_per_m", float(extinction_per_m),
                                                0.0, 1e3))
@@ -146,8 +141,7 @@ def porous_canopy(scene: Scene, ground: GroundModel, canopy: CanopyModel | None 
         if k.shape != ground.shape:
             raise InputError("", "extinction_per_m", f"grid of shape {k.shape}, the ground "
                              f"model's is {ground.shape}")
-    return PorousCanopy(ground.origin_m, ground.cell_m, np.array(ground.heights_m),
-                        base, np.where(in_canopy, top, np.nan), k)
+    return PorousCanopy(ground.origin_m, ground.cell_m, ground.heights_m, base, top, k)
 
 
 def extinction_from_gap_fraction(gap_fraction: np.ndarray, thickness_m: np.ndarray,
