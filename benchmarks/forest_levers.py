@@ -250,7 +250,8 @@ def _understory_optics(canopy, stems_per_m2: float):
         j = np.clip(np.rint((targets[:, 1] - canopy.origin_m[1]) / canopy.cell_m).astype(int),
                     0, canopy.top_m.shape[0] - 1)
         crown_base = np.nan_to_num(canopy.base_m[j, i] - canopy.ground_m[j, i], nan=0.0)
-        run = np.minimum(horizontal, np.minimum(crown_base, rise) * horizontal / rise)
+        # The run below the crown base: all of it where the view stands lower (min <= 1).
+        run = np.minimum(crown_base, rise) * horizontal / rise
         return np.exp(-depth_per_rise / sin_e - stems_per_m2 * STEM_DIAMETER_M * run)
 
     return transmission
